@@ -1,0 +1,142 @@
+"""Trajectory stagnation: the planned trajectory not changing for a whole window of queries."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from progress_monitor.detectors.base import Anomaly, MissingPolicy, check_int, check_missing_policy
+from progress_monitor.errors import ConfigError, StateError
+from progress_monitor.plan import Plan, Point
+from progress_monitor.recorder import StateRecorder
+
+__all__ = ["TrajectoryStagnation", "trajectory_spread"]
+
+Trajectory = tuple[Point, ...]
+
+
+def trajectory_spread(trajectories: tuple[Trajectory, ...]) -> float:
+    """The largest coordinate range over the trajectories, point by point (``inf`` if lengths differ).
+
+    For each point index and each axis, take ``max - min`` over the trajectories; the spread is the
+    largest of these. It is 0 exactly when all trajectories are identical, and it is at most ``t``
+    exactly when every pair of trajectories differs by at most ``t`` pixels in every coordinate.
+    """
+    if not trajectories:
+        return 0.0
+    length = len(trajectories[0])
+    if any(len(t) != length for t in trajectories):
+        return math.inf
+    spread = 0
+    for points in zip(*trajectories, strict=True):
+        xs = [p[0] for p in points]
+        ys = [p[1] for p in points]
+        spread = max(spread, max(xs) - min(xs), max(ys) - min(ys))
+    return float(spread)
+
+
+class TrajectoryStagnation:
+    """Fires when the planned trajectory stays the same for all of the last ``window`` queries.
+
+    "The same" means a :func:`trajectory_spread` of at most ``tolerance`` pixels: every pair of
+    recorded trajectories has the same number of points and differs by at most ``tolerance`` in
+    every coordinate. ``tolerance=0`` is exact equality, as in the paper; a pixel or two absorbs
+    the numerical noise of different inference backends.
+
+    Args:
+        window: how many trajectories must agree (>= 2).
+        tolerance: largest per-coordinate difference, in pixels, still counted as "unchanged".
+        on_missing: what a query without a trajectory does (see :data:`MissingPolicy`).
+        enabled: a disabled detector records nothing and never fires.
+        name: the name reported in anomalies.
+
+    Example:
+        >>> from progress_monitor import Plan, Point
+        >>> det = TrajectoryStagnation(window=3)
+        >>> plan = Plan(trajectory=(Point(10, 10), Point(20, 30)))
+        >>> [det.update(i, plan) is not None for i in range(3)]
+        [False, False, True]
+    """
+
+    __slots__ = ("_history", "enabled", "name", "on_missing", "tolerance", "window")
+
+    def __init__(
+        self,
+        window: int = 8,
+        *,
+        tolerance: float = 0.0,
+        on_missing: MissingPolicy = "skip",
+        enabled: bool = True,
+        name: str = "trajectory_stagnation",
+    ) -> None:
+        self.window = check_int("window", window, 2)
+        if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)):
+            raise ConfigError("tolerance", tolerance, "must be a number >= 0")
+        if not (math.isfinite(tolerance) and tolerance >= 0):
+            raise ConfigError("tolerance", tolerance, "must be a finite number >= 0")
+        self.tolerance = float(tolerance)
+        self.on_missing = check_missing_policy(on_missing)
+        self.enabled = bool(enabled)
+        self.name = name
+        self._history: StateRecorder[Trajectory] = StateRecorder(window)
+
+    @property
+    def history(self) -> StateRecorder[Trajectory]:
+        """The recorded trajectories (read-only use)."""
+        return self._history
+
+    def reset(self) -> None:
+        """Forget all trajectories."""
+        self._history.clear()
+
+    def update(self, step: int, plan: Plan | None) -> Anomaly | None:
+        """Record the trajectory of ``plan`` (if any) and check the rule."""
+        if not self.enabled:
+            return None
+        trajectory = None if plan is None else plan.trajectory
+        if trajectory is None:
+            if self.on_missing == "reset":
+                self._history.clear()
+            return None
+        history = self._history
+        history.record(step, trajectory)
+        if not history.full:
+            return None
+        trajectories = history.values
+        if self.tolerance == 0.0:
+            first = trajectories[0]
+            if any(t != first for t in trajectories):
+                return None
+            spread = 0.0
+        else:
+            spread = trajectory_spread(trajectories)
+            if spread > self.tolerance:
+                return None
+        return Anomaly(
+            self.name,
+            step,
+            f"planned trajectory unchanged for {self.window} queries "
+            f"(steps {history[0].step}..{step}, spread {spread:g} px <= {self.tolerance:g} px)",
+        )
+
+    def state_dict(self) -> dict[str, Any]:
+        """The history as plain data, for :meth:`load_state_dict`."""
+        return {"history": [[r.step, [list(p) for p in r.value]] for r in self._history]}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a history saved by :meth:`state_dict`."""
+        try:
+            readings = [
+                (int(s), tuple(Point(int(x), int(y)) for x, y in traj)) for s, traj in state["history"]
+            ]
+        except (KeyError, TypeError, ValueError) as err:
+            raise StateError(f"{self.name}: bad saved state: {err!r}") from None
+        self._history.clear()
+        for s, traj in readings[-self.window :]:
+            self._history.record(s, traj)
+
+    def __repr__(self) -> str:
+        return (
+            f"TrajectoryStagnation(window={self.window}, tolerance={self.tolerance:g}, "
+            f"on_missing={self.on_missing!r}, enabled={self.enabled}, name={self.name!r})"
+        )

@@ -1,0 +1,55 @@
+"""Named monitor configurations."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Final
+
+from progress_monitor.config import (
+    CountRegressionConfig,
+    MonitorConfig,
+    RewindConfig,
+    TrajectoryStagnationConfig,
+)
+from progress_monitor.errors import ConfigError
+
+__all__ = ["PRESETS", "preset_config"]
+
+
+def _paper() -> MonitorConfig:
+    """The SPR paper: count window 4 and trajectory window 8 (exact), rewind for 3 queries."""
+    return MonitorConfig(
+        count=CountRegressionConfig(window=4, confirm=2, rise=1, drop=None),
+        stagnation=TrajectoryStagnationConfig(window=8, tolerance=0.0),
+        rewind=RewindConfig(steps=3),
+        combine="any",
+        parse="lenient",
+    )
+
+
+def _sprvla() -> MonitorConfig:
+    """The public SPR evaluation code: counts only (rise by 1 or collapse by 2, confirmed against
+    the 3rd and 4th newest readings), no stagnation check, unparseable queries skipped."""
+    return MonitorConfig(
+        count=CountRegressionConfig(window=4, confirm=2, rise=1, drop=2, on_missing="skip"),
+        stagnation=TrajectoryStagnationConfig(enabled=False),
+        rewind=RewindConfig(steps=3, cooldown=0, max_rewinds=None),
+        combine="any",
+        parse="strict",
+    )
+
+
+PRESETS: Final[dict[str, Callable[[], MonitorConfig]]] = {"paper": _paper, "sprvla": _sprvla}
+"""Preset name -> factory. ``paper`` follows the method as published; ``sprvla`` reproduces the
+released evaluation loop's rules exactly."""
+
+
+def preset_config(name: str) -> MonitorConfig:
+    """The :class:`MonitorConfig` of preset ``name``; :class:`ConfigError` lists the valid names."""
+    try:
+        factory = PRESETS[name]
+    except (KeyError, TypeError):
+        raise ConfigError(
+            "preset", name, f"unknown preset; valid names: {', '.join(sorted(PRESETS))}"
+        ) from None
+    return factory()
