@@ -11,9 +11,23 @@ import pytest
 import progress_monitor
 
 DOCUMENTED = {
-    "Plan", "Subtask", "parse_plan", "format_plan", "PlanParseError", "ProgressMonitorError",
-    "ProgressMonitor", "MonitorConfig", "Decision", "CountRegression", "TrajectoryStagnation",
-    "AnyOf", "AllOf", "RewindScheduler", "ReverseReplay", "check_detector", "StateRecorder",
+    "Plan",
+    "Subtask",
+    "parse_plan",
+    "format_plan",
+    "PlanParseError",
+    "ProgressMonitorError",
+    "ProgressMonitor",
+    "MonitorConfig",
+    "Decision",
+    "CountRegression",
+    "TrajectoryStagnation",
+    "AnyOf",
+    "AllOf",
+    "RewindScheduler",
+    "ReverseReplay",
+    "check_detector",
+    "StateRecorder",
 }
 
 
@@ -32,7 +46,7 @@ def test_all_is_sorted():
 
 
 def test_documented_api_is_exported():
-    assert DOCUMENTED <= set(progress_monitor.__all__)
+    assert set(progress_monitor.__all__) >= DOCUMENTED
 
 
 def test_error_hierarchy():
@@ -41,9 +55,7 @@ def test_error_hierarchy():
     assert issubclass(progress_monitor.ConfigError, progress_monitor.ProgressMonitorError)
 
 
-MODULES = sorted(
-    m.name for m in pkgutil.walk_packages(progress_monitor.__path__, prefix="progress_monitor.")
-)
+MODULES = sorted(m.name for m in pkgutil.walk_packages(progress_monitor.__path__, prefix="progress_monitor."))
 
 
 @pytest.mark.parametrize("module_name", MODULES)

@@ -15,14 +15,29 @@ from progress_monitor import PRESETS, ConfigError, MonitorConfig
 @pytest.mark.parametrize(
     ("data", "message"),
     [
-        ({"count": {"window": 1}}, "count.window: Input should be greater than or equal to 2, actual value: 1"),
+        (
+            {"count": {"window": 1}},
+            "count.window: Input should be greater than or equal to 2, actual value: 1",
+        ),
         ({"count": {"window": 3, "confirm": 3}}, "count: Value error, window (3) must be >= confirm + 1 (4)"),
-        ({"stagnation": {"tolerance": -0.5}}, "stagnation.tolerance: Input should be greater than or equal to 0, actual value: -0.5"),
-        ({"rewind": {"steps": 0}}, "rewind.steps: Input should be greater than or equal to 1, actual value: 0"),
-        ({"rewind": {"instruction": ""}}, "rewind.instruction: String should have at least 1 character, actual value: ''"),
+        (
+            {"stagnation": {"tolerance": -0.5}},
+            "stagnation.tolerance: Input should be greater than or equal to 0, actual value: -0.5",
+        ),
+        (
+            {"rewind": {"steps": 0}},
+            "rewind.steps: Input should be greater than or equal to 1, actual value: 0",
+        ),
+        (
+            {"rewind": {"instruction": ""}},
+            "rewind.instruction: String should have at least 1 character, actual value: ''",
+        ),
         ({"combine": "xor"}, "combine: Input should be 'any' or 'all', actual value: 'xor'"),
         ({"windows": 4}, "windows: Extra inputs are not permitted, actual value: 4"),
-        ({"count": {"on_missing": "hold"}}, "count.on_missing: Input should be 'skip' or 'reset', actual value: 'hold'"),
+        (
+            {"count": {"on_missing": "hold"}},
+            "count.on_missing: Input should be 'skip' or 'reset', actual value: 'hold'",
+        ),
     ],
 )
 def test_config_errors_name_field_and_value(data, message):
@@ -55,7 +70,10 @@ def test_sprvla_preset_matches_public_rules():
 
 
 def test_unknown_preset_lists_valid_names():
-    with pytest.raises(ConfigError, match=re.escape("preset: unknown preset; valid names: paper, sprvla, actual value: 'papr'")):
+    with pytest.raises(
+        ConfigError,
+        match=re.escape("preset: unknown preset; valid names: paper, sprvla, actual value: 'papr'"),
+    ):
         MonitorConfig.preset("papr")
 
 
@@ -72,18 +90,26 @@ def test_from_file(tmp_path):
 configs = st.builds(
     MonitorConfig,
     count=st.fixed_dictionaries(
-        {"window": st.integers(3, 10), "confirm": st.integers(1, 2), "rise": st.integers(1, 3),
-         "drop": st.one_of(st.none(), st.integers(1, 4)), "on_missing": st.sampled_from(["skip", "reset"]),
-         "enabled": st.booleans()}
+        {
+            "window": st.integers(3, 10),
+            "confirm": st.integers(1, 2),
+            "rise": st.integers(1, 3),
+            "drop": st.one_of(st.none(), st.integers(1, 4)),
+            "on_missing": st.sampled_from(["skip", "reset"]),
+            "enabled": st.booleans(),
+        }
     ),
     stagnation=st.fixed_dictionaries(
         {"window": st.integers(2, 20), "tolerance": st.floats(0, 20), "enabled": st.booleans()}
     ),
     rewind=st.fixed_dictionaries(
-        {"steps": st.integers(1, 6), "cooldown": st.integers(0, 5),
-         "max_rewinds": st.one_of(st.none(), st.integers(0, 5)),
-         "mode": st.sampled_from(["instruction", "reverse_replay"]),
-         "instruction": st.text(min_size=1, max_size=40)}
+        {
+            "steps": st.integers(1, 6),
+            "cooldown": st.integers(0, 5),
+            "max_rewinds": st.one_of(st.none(), st.integers(0, 5)),
+            "mode": st.sampled_from(["instruction", "reverse_replay"]),
+            "instruction": st.text(min_size=1, max_size=40),
+        }
     ),
     combine=st.sampled_from(["any", "all"]),
     parse=st.sampled_from(["strict", "lenient"]),

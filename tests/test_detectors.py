@@ -24,7 +24,9 @@ from progress_monitor.detectors import trajectory_spread
 
 def feed_counts(detector, counts):
     """Fired-or-not for each query, feeding counts (None = a query without a count)."""
-    return [detector.update(i, None if c is None else Plan(count=c)) is not None for i, c in enumerate(counts)]
+    return [
+        detector.update(i, None if c is None else Plan(count=c)) is not None for i, c in enumerate(counts)
+    ]
 
 
 def traj(*xy):
@@ -32,6 +34,7 @@ def traj(*xy):
 
 
 # --- CountRegression -------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize(
     ("counts", "fired"),
@@ -149,6 +152,7 @@ def test_count_regression_fires_only_on_a_confirmed_rise(counts, window, rise):
 
 # --- TrajectoryStagnation --------------------------------------------------------------------
 
+
 @pytest.mark.parametrize(
     ("n", "fires_at_last"),
     [(7, False), (8, True), (9, True)],  # one short, exactly full, one over
@@ -165,7 +169,12 @@ def test_stagnation_resets_on_change():
     det = TrajectoryStagnation(window=3)
     a, b = Plan(trajectory=traj((1, 1))), Plan(trajectory=traj((2, 1)))
     assert [det.update(i, p) is not None for i, p in enumerate([a, a, b, a, a, a])] == [
-        False, False, False, False, False, True,
+        False,
+        False,
+        False,
+        False,
+        False,
+        True,
     ]
 
 
@@ -175,7 +184,9 @@ def test_stagnation_resets_on_change():
 )
 def test_stagnation_tolerance(tolerance, jitter, fires):
     det = TrajectoryStagnation(window=4, tolerance=tolerance)
-    plans = [Plan(trajectory=traj((100 + jitter * (i % 2), 80), (120, 90 - jitter * (i % 2)))) for i in range(4)]
+    plans = [
+        Plan(trajectory=traj((100 + jitter * (i % 2), 80), (120, 90 - jitter * (i % 2)))) for i in range(4)
+    ]
     results = [det.update(i, p) is not None for i, p in enumerate(plans)]
     assert results[-1] is fires
 
@@ -236,6 +247,7 @@ def test_trajectory_spread_cases():
 
 
 # --- combinators and the conformance checker -------------------------------------------------
+
 
 def test_any_of_reports_first_and_updates_all():
     count, stag = CountRegression(), TrajectoryStagnation(window=3)

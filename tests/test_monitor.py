@@ -38,7 +38,14 @@ def test_quick_start_flow():
     monitor = ProgressMonitor.from_preset("paper")
     decisions = run(monitor, counts_to_plans([2, 2, 3, 3, 1, 1, 1, 1]))
     assert [d.instruction == REWIND_INSTRUCTION for d in decisions] == [
-        False, False, False, True, True, True, False, False,
+        False,
+        False,
+        False,
+        True,
+        True,
+        True,
+        False,
+        False,
     ]
     fired = decisions[3]
     assert fired.anomaly == Anomaly(
@@ -78,7 +85,9 @@ def test_text_answers_are_parsed_and_bad_steps_do_not_break_the_monitor():
 
 def test_step_before_reset_and_bad_types():
     monitor = ProgressMonitor()
-    with pytest.raises(StateError, match=re.escape("ProgressMonitor.step() called before reset(instruction)")):
+    with pytest.raises(
+        StateError, match=re.escape("ProgressMonitor.step() called before reset(instruction)")
+    ):
         monitor.step(Plan(count=1))
     monitor.reset(TASK)
     with pytest.raises(TypeError, match=re.escape("answer must be a str, a Plan or None, actual type: int")):
@@ -147,7 +156,12 @@ def test_sprvla_preset_reproduces_the_public_loop(counts):
 
 def test_sprvla_skips_unparseable_text():
     monitor = ProgressMonitor.from_preset("sprvla")
-    texts = [format_plan(Plan(count=1)), "The number of subtasks is x.", format_plan(Plan(count=2)), format_plan(Plan(count=2))]
+    texts = [
+        format_plan(Plan(count=1)),
+        "The number of subtasks is x.",
+        format_plan(Plan(count=2)),
+        format_plan(Plan(count=2)),
+    ]
     decisions = run(monitor, texts)
     assert decisions[1].parse_error is not None
     assert decisions[3].rewind_started
@@ -159,7 +173,9 @@ answers = st.lists(
         st.builds(
             Plan,
             count=st.one_of(st.none(), st.integers(0, 4)),
-            trajectory=st.one_of(st.none(), st.sampled_from([(Point(1, 1),), (Point(1, 2),), (Point(1, 1), Point(3, 3))])),
+            trajectory=st.one_of(
+                st.none(), st.sampled_from([(Point(1, 1),), (Point(1, 2),), (Point(1, 1), Point(3, 3))])
+            ),
         ),
     ),
     max_size=50,
@@ -198,7 +214,8 @@ def test_load_state_dict_rejects_other_config_and_garbage():
 @given(answers, st.integers(1, 4), st.one_of(st.none(), st.integers(0, 3)), st.integers(0, 3))
 def test_rewind_length_and_limit_hold_for_any_answers(plans, steps, max_rewinds, cooldown):
     cfg = MonitorConfig(
-        count={"window": 3}, stagnation={"window": 3},
+        count={"window": 3},
+        stagnation={"window": 3},
         rewind={"steps": steps, "max_rewinds": max_rewinds, "cooldown": cooldown},
     )
     decisions = run(ProgressMonitor(cfg), plans)

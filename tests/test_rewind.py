@@ -76,7 +76,12 @@ def test_scheduler_bad_parameters(kwargs, message):
         RewindScheduler(**kwargs)
 
 
-@given(st.integers(1, 6), st.integers(0, 4), st.one_of(st.none(), st.integers(0, 4)), st.lists(st.booleans(), max_size=60))
+@given(
+    st.integers(1, 6),
+    st.integers(0, 4),
+    st.one_of(st.none(), st.integers(0, 4)),
+    st.lists(st.booleans(), max_size=60),
+)
 def test_scheduler_invariants(steps, cooldown, max_rewinds, triggers):
     """Whatever the trigger pattern: each rewind lasts exactly `steps`, the limit holds, the
     original instruction returns."""
@@ -112,6 +117,7 @@ def test_scheduler_state_round_trip():
 
 
 # --- ReverseReplay ---------------------------------------------------------------------------
+
 
 def act(x, g=-1.0):
     return (x, 2 * x, -x, 0.1, 0.0, -0.1, g)
@@ -151,9 +157,13 @@ def test_reverse_replay_bad_actions(kwargs, actions, message):
 
 
 def test_reverse_replay_bad_parameters():
-    with pytest.raises(ConfigError, match=re.escape("gripper: must be one of hold, reverse, open, actual value: 'x'")):
+    with pytest.raises(
+        ConfigError, match=re.escape("gripper: must be one of hold, reverse, open, actual value: 'x'")
+    ):
         ReverseReplay(gripper="x")
-    with pytest.raises(ConfigError, match=re.escape("gripper_index: must not also be in negate, actual value: 0")):
+    with pytest.raises(
+        ConfigError, match=re.escape("gripper_index: must not also be in negate, actual value: 0")
+    ):
         ReverseReplay(gripper_index=0)
 
 

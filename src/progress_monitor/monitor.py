@@ -39,7 +39,7 @@ class Decision(NamedTuple):
         rewind_remaining: queries left under the rewind instruction after this one.
         suppressed: why a fired anomaly started no rewind (``"cooldown"``, ``"max_rewinds"``,
             ``"disabled"``), else ``None``.
-        count: the remaining-subtask count read at this query, if any.
+        subtask_count: the remaining-subtask count read at this query, if any.
         parse_error: why the answer could not be (fully) read, else ``None``.
         recovery_actions: with ``rewind.mode="reverse_replay"``, the actions to execute now.
     """
@@ -52,7 +52,7 @@ class Decision(NamedTuple):
     rewind_ended: bool = False
     rewind_remaining: int = 0
     suppressed: str | None = None
-    count: int | None = None
+    subtask_count: int | None = None
     parse_error: str | None = None
     recovery_actions: tuple[tuple[float, ...], ...] | None = None
 
@@ -73,7 +73,7 @@ class Decision(NamedTuple):
             "instruction": self.instruction,
             "mode": self.mode,
             "rewinding": self.rewinding,
-            "count": self.count,
+            "subtask_count": self.subtask_count,
             "anomaly": None if self.anomaly is None else self.anomaly.to_dict(),
             "rewind_started": self.rewind_started,
             "rewind_ended": self.rewind_ended,
@@ -99,7 +99,7 @@ class Decision(NamedTuple):
             rewind_ended=bool(event["rewind_ended"]),
             rewind_remaining=int(event["rewind_remaining"]),
             suppressed=event.get("suppressed"),
-            count=event.get("count"),
+            subtask_count=event.get("subtask_count"),
             parse_error=event.get("parse_error"),
             recovery_actions=None if actions is None else tuple(tuple(map(float, a)) for a in actions),
         )

@@ -31,7 +31,7 @@ def check_missing_policy(value: object, field: str = "on_missing") -> MissingPol
     """Return ``value`` if it is a valid :data:`MissingPolicy`, else raise :class:`ConfigError`."""
     if value not in MISSING_POLICIES:
         raise ConfigError(field, value, f"must be one of {', '.join(MISSING_POLICIES)}")
-    return value  # type: ignore[return-value]
+    return value
 
 
 def check_int(field: str, value: object, minimum: int) -> int:
