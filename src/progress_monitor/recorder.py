@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterator
+from operator import itemgetter
 from typing import Generic, NamedTuple, TypeVar
 
 from progress_monitor.errors import ConfigError
@@ -11,6 +12,7 @@ from progress_monitor.errors import ConfigError
 __all__ = ["Reading", "StateRecorder"]
 
 T = TypeVar("T")
+_STEP, _VALUE = itemgetter(0), itemgetter(1)
 
 
 class Reading(NamedTuple, Generic[T]):
@@ -68,12 +70,12 @@ class StateRecorder(Generic[T]):
     @property
     def values(self) -> tuple[T, ...]:
         """The recorded values, oldest first."""
-        return tuple(r.value for r in self._items)
+        return tuple(map(_VALUE, self._items))
 
     @property
     def steps(self) -> tuple[int, ...]:
         """The query index of each reading, oldest first."""
-        return tuple(r.step for r in self._items)
+        return tuple(map(_STEP, self._items))
 
     def __len__(self) -> int:
         return len(self._items)

@@ -1,0 +1,444 @@
+"""Reading model answers (SPR, MolmoAct) into :class:`~progress_monitor.plan.Plan` values.
+
+The parser looks for the known phrases (case-insensitive, any whitespace between words), reads the
+value after each, and ignores all other text. The grammar, strict and lenient behaviour and the
+limits are in ``docs/format.md``. All patterns are bounded: no input makes them backtrack
+catastrophically.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable
+from itertools import chain
+from typing import Final
+
+from progress_monitor.actions import ActionDecoder
+from progress_monitor.errors import PlanError, PlanParseError
+from progress_monitor.plan import (
+    COORD_MAX,
+    DEPTH_MAX,
+    MAX_COUNT,
+    MAX_TRAJECTORY_POINTS,
+    Plan,
+    Point,
+    Subtask,
+)
+
+__all__ = ["MAX_TEXT_LENGTH", "parse_plan"]
+
+MAX_TEXT_LENGTH: Final = 65536
+"""Longest answer accepted, in characters (64 KiB); longer text is rejected unread."""
+
+# Every phrase starts with [tT<] outside the case-insensitive groups, so that the regex engine
+# can skip ahead to those characters instead of trying all alternatives at every position.
+_FIELD: Final = re.compile(
+    r"""[tT<](?:
+      (?P<depth>(?i:he\s+depth\s+map\s+(?:of\s+the\s+first\s+image\s+)?is\b))
+    | (?P<depth_start>(?i:depth_start>))
+    | (?P<count>(?i:he\s+number\s+of\s+(?:remaining\s+)?subtasks?\s+is\b))
+    | (?P<goals>(?i:he\s+subtask\s+goals\s+are\b(?:\s*:)?))
+    | (?P<positions>(?i:he\s+positions\s+of\s+(?:the\s+)?subtask\s+goals\s+are\b(?:\s*:)?))
+    | (?P<trajectory>(?i:he\s+trajectory\s+of\s+the\s+end\s+effector\s+
+                         (?:in\s+the\s+first\s+image\s+)?is\b))
+    | (?P<actions>(?i:he\s+action\s+that\s+the\s+robot\s+should\s+take\s+is\b))
+    )""",
+    re.VERBOSE,
+)
+_FIELD_OF_GROUP: Final = {"depth_start": "depth", "goals": "subtasks", "positions": "subtasks"}
+
+_DEPTH_START: Final = re.compile(r"\s*<depth_start>", re.IGNORECASE)
+_DEPTH_CANONICAL: Final = re.compile(r"(?:<DEPTH_\d{1,4}>)*<DEPTH_END>")
+_DEPTH_TOKEN: Final = re.compile(r"\s*<depth_(\d+)>", re.IGNORECASE)
+_DEPTH_END: Final = re.compile(r"\s*<depth_end>", re.IGNORECASE)
+
+_COUNT_VALUE: Final = re.compile(r"\s*([-+]?\d+)(?!\w|\.\d)")
+
+# The same language as plan.description_problem's point check: a description never holds one.
+_POINT: Final = re.compile(r"\[\s*(-?\d+)\s*,\s*(-?\d+)\s*\]")
+_POINT_LIST: Final = re.compile(
+    r"\s*\[\s*(?:\[\s*-?\d+\s*,\s*-?\d+\s*\](?:\s*,\s*\[\s*-?\d+\s*,\s*-?\d+\s*\])*)?\s*\]"
+)
+_LIST_END: Final = re.compile(r"\s*(?:\.|\Z)")
+_GOAL_SEPARATOR: Final = re.compile(r"\s*(?:[,;](?:\s*and(?=\s))?|and(?=\s))", re.IGNORECASE)
+_SPACE: Final = re.compile(r"\s*")
+
+_NUMBER: Final = r"[-+]?(?:(?:\d+(?:\.\d*)?|\.\d+)(?:e[-+]?\d+)?|nan|inf(?:inity)?)"
+_NUMBER_ROW: Final = re.compile(rf"\s*\[\s*((?:{_NUMBER})(?:\s*,\s*(?:{_NUMBER}))*)?\s*\]", re.IGNORECASE)
+_PLAIN_ROW: Final = re.compile(r"\s*\[([-+0-9.eE,\s]*)\]")
+_NUMBER_FULL: Final = re.compile(rf"(?:{_NUMBER})\Z", re.IGNORECASE)
+_OPEN: Final = re.compile(r"\s*\[")
+_CLOSE: Final = re.compile(r"\s*\]")
+_COMMA_OR_CLOSE: Final = re.compile(r"\s*([,\]])")
+_ELEMENT: Final = re.compile(r"""\s*(?:'([^']*)'|"([^"]*)"|([^\s,\[\]'"]+))""")
+
+_Rows = tuple[tuple[float, ...], ...]
+_Element = tuple[str, int, bool]  # text, position, reads as a number
+
+
+def parse_plan(text: str, *, strict: bool = True, action_decoder: ActionDecoder | None = None) -> Plan:
+    """Read a model answer into a :class:`~progress_monitor.plan.Plan`.
+
+    A field whose phrase is absent is ``None`` (MolmoAct writes no count). In strict mode a field
+    whose phrase is present but whose value cannot be read, or is out of range, raises; so do an
+    empty, oversized or non-``str`` answer and one with no known phrase. In lenient mode such
+    fields are ``None`` and each problem is a string in :attr:`Plan.problems`; nothing raises.
+
+    Args:
+        text: the answer, at most :data:`MAX_TEXT_LENGTH` characters.
+        strict: raise on the first problem (``True``) or record it and go on (``False``).
+        action_decoder: decodes action tokens; needed only when the actions are tokens.
+
+    Returns:
+        The plan, immutable.
+
+    Raises:
+        PlanParseError: in strict mode, naming the field, the position and what was wrong.
+
+    Example:
+        >>> plan = parse_plan("The number of subtasks is 2. The subtask goals are: pick up the "
+        ...                   "bowl at [82, 146] and place it on the plate at [178, 89].")
+        >>> plan.count, plan.subtasks[1].description, plan.next_point
+        (2, 'place it on the plate', Point(x=82, y=146))
+        >>> parse_plan("The number of subtasks is 99.", strict=False).problems[0]
+        "count: must be in [0, 64], actual value: 99 (at character 26: 'e number of subtasks is 99.')"
+    """
+    if not isinstance(text, str):
+        detail = f"the answer must be a str, actual type: {type(text).__name__}"
+        return _text_problem(detail, "", strict)
+    if len(text) > MAX_TEXT_LENGTH:
+        detail = f"the answer must be at most {MAX_TEXT_LENGTH} characters, actual length: {len(text)}"
+        return _text_problem(detail, text, strict)
+    if not text or text.isspace():
+        return _text_problem("the answer is empty", text, strict)
+
+    values: dict[str, object] = {}
+    first_seen: dict[str, int] = {}
+    problems: list[str] = []
+    pos = 0
+    while (match := _FIELD.search(text, pos)) is not None:
+        group = match.lastgroup or ""
+        field = _FIELD_OF_GROUP.get(group, group)
+        try:
+            if field in first_seen:
+                detail = f"appears more than once (first at character {first_seen[field]})"
+                raise _error(field, detail, text, match.start())
+            first_seen[field] = match.start()
+            values[field] = None
+            values[field], pos = _READERS[group](text, match.end(), action_decoder)
+        except PlanParseError as err:
+            if strict:
+                raise
+            problems.append(str(err))
+            pos = match.end()
+    if not values:
+        detail = (
+            "found none of the known phrases (depth map, number of subtasks, subtask goals, "
+            "trajectory, action)"
+        )
+        return _text_problem(detail, text, strict)
+    try:
+        return Plan(**values, problems=tuple(problems))  # type: ignore[arg-type]
+    except PlanError as err:  # unreachable when the readers check what Plan checks
+        if strict:
+            raise PlanParseError(str(err), field="text", text=text, position=0) from None
+        return Plan(problems=(*problems, f"text: {err}"))
+
+
+def _text_problem(detail: str, text: str, strict: bool) -> Plan:
+    error = PlanParseError(detail, field="text", text=text, position=0)
+    if strict:
+        raise error
+    return Plan(problems=(str(error),))
+
+
+def _skip(text: str, pos: int) -> int:
+    """Position of the first non-space character at or after ``pos``."""
+    space = _SPACE.match(text, pos)
+    return pos if space is None else space.end()
+
+
+def _error(field: str, detail: str, text: str, position: int) -> PlanParseError:
+    return PlanParseError(detail, field=field, text=text, position=position)
+
+
+def _short(digits: str) -> str:
+    return digits if len(digits) <= 20 else digits[:20] + "..."
+
+
+def _integer(digits: str, low: int, high: int, what: str, field: str, text: str, pos: int) -> int:
+    # Bounded before int(): a 5000-digit number must not hit int()'s own digit limit.
+    stripped = digits.lstrip("+-").lstrip("0")
+    value = int(digits) if len(stripped) <= 6 else None
+    if value is None or not low <= value <= high:
+        detail = f"{what} must be in [{low}, {high}], actual value: {_short(digits)}".lstrip()
+        raise _error(field, detail, text, pos)
+    return value
+
+
+def _read_depth(text: str, pos: int, decoder: ActionDecoder | None) -> tuple[tuple[int, ...], int]:
+    start = _DEPTH_START.match(text, pos)
+    if start is None:
+        raise _error("depth", "expected <DEPTH_START>", text, _skip(text, pos))
+    return _read_depth_codes(text, start.end(), decoder)
+
+
+def _read_depth_codes(text: str, pos: int, _: ActionDecoder | None) -> tuple[tuple[int, ...], int]:
+    canonical = _DEPTH_CANONICAL.match(text, pos)  # fast path: what format_plan writes
+    if canonical is not None:
+        end = canonical.end()
+        inner = text[pos + 7 : end - 12]  # without the first "<DEPTH_" and the last ">"+END
+        codes = tuple(map(int, inner.split("><DEPTH_"))) if end - pos > 11 else ()
+        if not codes or max(codes) <= DEPTH_MAX:
+            return codes, end
+    # Anything else (lower case, whitespace, bad codes): token by token, to report the position.
+    codes_list: list[int] = []
+    while (closing := _DEPTH_END.match(text, pos)) is None:
+        token = _DEPTH_TOKEN.match(text, pos)
+        if token is None:
+            where = _skip(text, pos)
+            what = "missing <DEPTH_END>" if where == len(text) else "expected <DEPTH_k> or <DEPTH_END>"
+            raise _error("depth", what, text, where)
+        codes_list.append(
+            _integer(token.group(1), 0, DEPTH_MAX, "a depth code", "depth", text, token.start(1))
+        )
+        pos = token.end()
+    return tuple(codes_list), closing.end()
+
+
+def _read_count(text: str, pos: int, _: ActionDecoder | None) -> tuple[int, int]:
+    match = _COUNT_VALUE.match(text, pos)
+    if match is None:
+        where = _skip(text, pos)
+        raise _error("count", "expected an integer", text, where)
+    value = _integer(match.group(1), 0, MAX_COUNT, "", "count", text, match.start(1))
+    return value, match.end()
+
+
+def _point(match: re.Match[str], field: str, text: str) -> Point:
+    xs, ys = match.group(1, 2)
+    if len(xs) <= 3 and len(ys) <= 3:  # fast path; _integer also guards against huge numbers
+        x, y = int(xs), int(ys)
+        if 0 <= x <= COORD_MAX and 0 <= y <= COORD_MAX:
+            return Point(x, y)
+    x = _integer(xs, 0, COORD_MAX, "x", field, text, match.start(1))
+    y = _integer(ys, 0, COORD_MAX, "y", field, text, match.start(2))
+    return Point(x, y)
+
+
+def _read_points(text: str, pos: int, field: str) -> tuple[tuple[Point, ...], int]:
+    listed = _POINT_LIST.match(text, pos)
+    if listed is None:
+        raise _error(field, "expected a list of [x, y] points", text, _list_problem(text, pos))
+    points = tuple(_point(m, field, text) for m in _POINT.finditer(text, pos, listed.end()))
+    return points, listed.end()
+
+
+def _list_problem(text: str, pos: int) -> int:
+    """Position of the first character where a point list stops being well formed."""
+    opened = _OPEN.match(text, pos)
+    if opened is None:
+        return _skip(text, pos)
+    pos = opened.end()
+    if (closed := _CLOSE.match(text, pos)) is not None:
+        return closed.end()
+    while True:
+        pos = _skip(text, pos)
+        point = _POINT.match(text, pos)
+        if point is None:
+            return pos
+        after = _COMMA_OR_CLOSE.match(text, point.end())
+        if after is None or after.group(1) == "]":
+            return _skip(text, point.end()) if after is None else after.end()
+        pos = after.end()
+
+
+def _read_trajectory(text: str, pos: int, _: ActionDecoder | None) -> tuple[tuple[Point, ...], int]:
+    points, end = _read_points(text, pos, "trajectory")
+    if len(points) > MAX_TRAJECTORY_POINTS:
+        raise _error(
+            "trajectory",
+            f"a trajectory must have at most {MAX_TRAJECTORY_POINTS} points, actual length: {len(points)}",
+            text,
+            _skip(text, pos),
+        )
+    return points, end
+
+
+def _read_positions(text: str, pos: int, _: ActionDecoder | None) -> tuple[tuple[Subtask, ...], int]:
+    points, end = _read_points(text, pos, "subtasks")
+    return tuple(Subtask(None, p) for p in points), end
+
+
+def _list_end(text: str, pos: int) -> int | None:
+    """Where a goal list that may end at ``pos`` ends: a period, the end, or the next phrase."""
+    end = _LIST_END.match(text, pos)
+    if end is not None:
+        return end.end()
+    after_space = _skip(text, pos)
+    return after_space if _FIELD.match(text, after_space) else None
+
+
+def _read_goals(text: str, pos: int, _: ActionDecoder | None) -> tuple[tuple[Subtask, ...], int]:
+    # An empty list is a bare period or the end of the text; a phrase here is read as the first
+    # description (descriptions may contain phrases), not as the end of the list.
+    empty = _LIST_END.match(text, pos)
+    if empty is not None:
+        return (), empty.end()
+    subtasks: list[Subtask] = []
+    while True:
+        point = _POINT.search(text, pos)
+        if point is None:
+            where = _skip(text, pos)
+            raise _error("subtasks", "expected a goal '<description> at [x, y]'", text, where)
+        head = text[pos : point.start()].rstrip()
+        if head[-2:].lower() != "at" or (len(head) > 2 and not head[-3].isspace()):
+            raise _error("subtasks", "expected 'at' before the goal point", text, point.start())
+        goal_point = _point(point, "subtasks", text)
+        try:
+            subtasks.append(Subtask(" ".join(head[:-2].split()), goal_point))
+        except PlanError as err:  # the description: Subtask checks description_problem
+            raise _error("subtasks", str(err), text, _skip(text, pos)) from None
+        pos = point.end()
+        end = _list_end(text, pos)
+        if end is not None:
+            return tuple(subtasks), end
+        separator = _GOAL_SEPARATOR.match(text, pos)
+        if separator is None:
+            where = _skip(text, pos)
+            raise _error("subtasks", "expected ',', 'and' or '.' after the goal point", text, where)
+        pos = separator.end()
+
+
+def _read_actions(text: str, pos: int, decoder: ActionDecoder | None) -> tuple[_Rows, int]:
+    opened = _OPEN.match(text, pos)
+    if opened is None:
+        raise _error("actions", "expected '[' to open the action list", text, _skip(text, pos))
+    start = opened.end() - 1
+    if (closed := _CLOSE.match(text, opened.end())) is not None:
+        return (), closed.end()
+    starts: list[int] = []
+    numbers: list[list[float] | None] = []
+    if _OPEN.match(text, opened.end()) is None:  # a flat list [v1, ..., vn] is one action
+        starts.append(start)
+        row, end = _row(text, start)
+        numbers.append(row)
+    else:
+        end = opened.end()
+        while True:
+            starts.append(_skip(text, end))
+            row, end = _row(text, end)
+            numbers.append(row)
+            after = _COMMA_OR_CLOSE.match(text, end)
+            if after is None:
+                raise _error("actions", "expected ',' or ']' after an action", text, _skip(text, end))
+            end = after.end()
+            if after.group(1) == "]":
+                break
+    if all(row is not None for row in numbers):
+        rows = tuple(tuple(row) for row in numbers if row is not None)
+        _check_numbers(rows, starts, text)
+    else:
+        rows = _decode([_read_elements(text, p)[0] for p in starts], starts, decoder, text)
+    widths = [len(row) for row in rows]
+    for i, width in enumerate(widths):
+        if width != widths[0]:
+            raise _error(
+                "actions",
+                f"action rows must all have the same length, actual lengths: {sorted(set(widths))}",
+                text,
+                starts[i],
+            )
+    return rows, end
+
+
+def _row(text: str, pos: int) -> tuple[list[float] | None, int]:
+    """One action: its numbers (``None`` if it holds tokens) and where it ends."""
+    plain = _PLAIN_ROW.match(text, pos)  # fast path: float() checks what the class lets through
+    if plain is not None:
+        content = plain.group(1)
+        try:
+            return ([float(v) for v in content.split(",")] if content.strip() else []), plain.end()
+        except ValueError:
+            pass
+    row = _NUMBER_ROW.match(text, pos)
+    if row is None:
+        return None, _read_elements(text, pos)[1]
+    content = row.group(1)
+    return ([float(v) for v in content.split(",")] if content else []), row.end()
+
+
+def _read_elements(text: str, pos: int) -> tuple[list[_Element], int]:
+    """One ``[...]`` list of numbers and/or tokens (quoted or bare)."""
+    opened = _OPEN.match(text, pos)
+    if opened is None:
+        where = _skip(text, pos)
+        raise _error("actions", "expected '[' to open an action", text, where)
+    pos = opened.end()
+    elements: list[_Element] = []
+    if (closed := _CLOSE.match(text, pos)) is not None:
+        return elements, closed.end()
+    while True:
+        element = _ELEMENT.match(text, pos)
+        if element is None:
+            where = _skip(text, pos)
+            raise _error("actions", "expected an action value or token", text, where)
+        bare = element.group(3)
+        value = bare if bare is not None else element.group(1) or element.group(2) or ""
+        is_number = bare is not None and _NUMBER_FULL.match(bare) is not None
+        elements.append((value, element.end() - len(value) - (bare is None), is_number))
+        after = _COMMA_OR_CLOSE.match(text, element.end())
+        if after is None:
+            where = _skip(text, element.end())
+            raise _error("actions", "expected ',' or ']' after an action value", text, where)
+        if after.group(1) == "]":
+            return elements, after.end()
+        pos = after.end()
+
+
+def _check_numbers(rows: _Rows, row_starts: list[int], text: str) -> None:
+    if all(map(math.isfinite, chain.from_iterable(rows))):
+        return
+    for i, row in enumerate(rows):
+        for j, value in enumerate(row):
+            if not math.isfinite(value):
+                raise _error(
+                    "actions", f"actions[{i}][{j}] must be finite, actual value: {value}", text, row_starts[i]
+                )
+
+
+def _decode(rows: list[list[_Element]], starts: list[int], decoder: ActionDecoder | None, text: str) -> _Rows:
+    if decoder is None:
+        token, position, _ = next((e for row in rows for e in row if not e[2]), ("", starts[0], 0))
+        raise _error(
+            "actions",
+            f"the actions are tokens ({token!r}); pass an action_decoder to decode them",
+            text,
+            position,
+        )
+    decoded: list[tuple[float, ...]] = []
+    for row, start in zip(rows, starts, strict=True):
+        bins: list[int] = []
+        for token, position, _ in row:
+            try:
+                bins.append(decoder.bin_index(token))
+            except PlanError as err:
+                raise _error("actions", str(err), text, position) from None
+        try:
+            decoded.append(decoder.decode_bins(bins))
+        except PlanError as err:
+            raise _error("actions", str(err), text, start) from None
+    return tuple(decoded)
+
+
+_Reader = Callable[[str, int, ActionDecoder | None], tuple[object, int]]
+_READERS: Final[dict[str, _Reader]] = {
+    "depth": _read_depth,
+    "depth_start": _read_depth_codes,
+    "count": _read_count,
+    "goals": _read_goals,
+    "positions": _read_positions,
+    "trajectory": _read_trajectory,
+    "actions": _read_actions,
+}
