@@ -1,0 +1,90 @@
+"""Data curation: plain demonstrations -> See-Plan-Rewind training records.
+
+Each step is a small replaceable strategy (a ``Protocol`` and frozen-dataclass implementations)
+composed by :class:`CurationPipeline`::
+
+    from spr_reference.curation import CurationPipeline, read_hdf5_episodes, write_records
+
+    episodes = read_hdf5_episodes("demos.hdf5")
+    write_records(episodes, "out/", CurationPipeline(), settings={})
+
+Needs numpy; ``tqdm`` to write records, ``matplotlib`` for previews, ``h5py`` and the harness for
+HDF5 input. The record format and the reader are in :mod:`spr_reference.curation.records`; see
+``docs/curation.md``.
+"""
+
+from spr_reference.curation.annotations import (
+    ANNOTATION_FORMAT,
+    Annotations,
+    AnnotationSegmenter,
+    load_annotations,
+    parse_annotations,
+)
+from spr_reference.curation.descriptions import Describer, TemplateDescriber
+from spr_reference.curation.episode import GRID_SIZE, CameraProjection, Episode, GoalSpec, TaskStructure
+from spr_reference.curation.errors import AnnotationError, CurationError
+from spr_reference.curation.hdf5 import episode_from_demo, read_hdf5_episodes, task_structure_from_settings
+from spr_reference.curation.labels import VARIANTS, FrameLabels, LabelConfig, compute_labels
+from spr_reference.curation.pipeline import CuratedEpisode, CurationPipeline, CurationRecord, default_smoother
+from spr_reference.curation.preview import draw_plan, write_previews
+from spr_reference.curation.records import Record, RecordDataset, WriteSummary, iter_records, write_records
+from spr_reference.curation.rewind import RewindConfig, reverse_actions
+from spr_reference.curation.segmentation import GripperSegmenter, Segment, Segmenter
+from spr_reference.curation.smoothing import (
+    JumpOutlierFilter,
+    SegmentMedianFilter,
+    TrackSmoother,
+    compose,
+    discretise,
+)
+from spr_reference.curation.track import ImageTrack, Locator, ProjectedTrack, TemplateLocator, TrackSource
+
+__all__ = [
+    "ANNOTATION_FORMAT",
+    "GRID_SIZE",
+    "VARIANTS",
+    "AnnotationError",
+    "AnnotationSegmenter",
+    "Annotations",
+    "CameraProjection",
+    "CuratedEpisode",
+    "CurationError",
+    "CurationPipeline",
+    "CurationRecord",
+    "Describer",
+    "Episode",
+    "FrameLabels",
+    "GoalSpec",
+    "GripperSegmenter",
+    "ImageTrack",
+    "JumpOutlierFilter",
+    "LabelConfig",
+    "Locator",
+    "ProjectedTrack",
+    "Record",
+    "RecordDataset",
+    "RewindConfig",
+    "Segment",
+    "SegmentMedianFilter",
+    "Segmenter",
+    "TaskStructure",
+    "TemplateDescriber",
+    "TemplateLocator",
+    "TrackSmoother",
+    "TrackSource",
+    "WriteSummary",
+    "compose",
+    "compute_labels",
+    "default_smoother",
+    "discretise",
+    "draw_plan",
+    "episode_from_demo",
+    "iter_records",
+    "load_annotations",
+    "parse_annotations",
+    "read_hdf5_episodes",
+    "reverse_actions",
+    "task_structure_from_settings",
+    "write_previews",
+    "write_records",
+]

@@ -1,0 +1,188 @@
+"""The ``spr curate`` subcommand: harness HDF5 demonstrations -> sharded SPR training records.
+
+Example::
+
+    spr curate demos.hdf5 out/ --variant full --chunk 8 --preview 4
+
+Registered in :mod:`spr_reference.cli` by ``add_curate_parser(commands)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import shutil
+from pathlib import Path
+from typing import Any, cast
+
+__all__ = ["add_curate_parser", "build_pipeline", "run_curate"]
+
+_log = logging.getLogger("spr.curate")
+
+
+def add_curate_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``curate`` subcommand to an ``argparse`` subparsers object."""
+    p = subparsers.add_parser("curate", help="turn demonstrations into SPR training records")
+    p.add_argument("demos", type=Path, help="harness demonstration file (.hdf5)")
+    p.add_argument("out", type=Path, help="output folder for the record shards")
+    p.add_argument(
+        "--variant",
+        choices=("full", "no-semantics", "baseline"),
+        default="full",
+        help="full SPR labels; points only; or MolmoAct-style trajectory only (default full)",
+    )
+    p.add_argument("--chunk", type=int, default=8, help="actions per chunk K (default 8)")
+    p.add_argument("--max-points", type=int, default=5, help="most trajectory points (default 5)")
+    p.add_argument(
+        "--pad",
+        choices=("hold", "repeat"),
+        default="hold",
+        help="chunk padding at the episode end (default hold: zero motion, last gripper command)",
+    )
+    p.add_argument(
+        "--no-text-actions", action="store_true", help="leave the action chunk out of the target text"
+    )
+    p.add_argument("--min-duration", type=int, default=5, help="frames a gripper state must last (default 5)")
+    p.add_argument(
+        "--annotations",
+        type=Path,
+        default=None,
+        help="JSON annotation file: segments and descriptions replace the gripper segmentation",
+    )
+    p.add_argument(
+        "--track",
+        choices=("exact", "template"),
+        default="exact",
+        help="grip track: exact projection, or template matching in the images (default exact)",
+    )
+    p.add_argument(
+        "--calibration-demos",
+        type=int,
+        default=2,
+        help="demos whose exact track fits the template locator (default 2)",
+    )
+    p.add_argument("--median-window", type=int, default=3, help="median filter frames, odd (default 3)")
+    p.add_argument("--no-rewind", action="store_true", help="no rewind data")
+    p.add_argument(
+        "--rewind-gripper",
+        choices=("open", "reverse"),
+        default="open",
+        help="rewind gripper command: held open, or the reversed commands (default open)",
+    )
+    p.add_argument("--demos-per-shard", type=int, default=8, help="demos per shard (default 8)")
+    p.add_argument("--include-failed", action="store_true", help="also curate demos under /failed")
+    p.add_argument(
+        "--skip-bad-demos",
+        action="store_true",
+        help="leave out demos that cannot be curated (logged, listed in the manifest) instead of failing",
+    )
+    p.add_argument("--overwrite", action="store_true", help="delete the output folder first")
+    p.add_argument(
+        "--preview", type=int, default=0, metavar="N", help="also write N PNG previews to OUT/preview"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=run_curate)
+    return cast(argparse.ArgumentParser, p)
+
+
+def build_pipeline(args: argparse.Namespace, episodes: list[Any]) -> Any:
+    """The :class:`CurationPipeline` the arguments describe."""
+    from spr_reference.curation.annotations import AnnotationSegmenter, load_annotations
+    from spr_reference.curation.labels import LabelConfig
+    from spr_reference.curation.pipeline import CurationPipeline
+    from spr_reference.curation.rewind import RewindConfig
+    from spr_reference.curation.segmentation import GripperSegmenter
+    from spr_reference.curation.smoothing import JumpOutlierFilter, SegmentMedianFilter, compose
+    from spr_reference.curation.track import ImageTrack, ProjectedTrack, TemplateLocator
+
+    segmenter: Any = GripperSegmenter(min_duration=args.min_duration)
+    if args.annotations is not None:
+        segmenter = AnnotationSegmenter(load_annotations(args.annotations))
+    track: Any = ProjectedTrack()
+    if args.track == "template":
+        import numpy as np
+
+        calib = [ep for ep in episodes[: args.calibration_demos] if ep.frames is not None]
+        if not calib:
+            raise ValueError("--track template needs demos recorded with images (spr collect --image-size)")
+        frames = np.concatenate([ep.frames for ep in calib])
+        pixels = np.concatenate([ep.grip_pixels * np.array(ep.frames.shape[2:0:-1]) / 256.0 for ep in calib])
+        track = ImageTrack(TemplateLocator.fit(frames, pixels))
+    labels = LabelConfig(
+        chunk=args.chunk,
+        max_points=args.max_points,
+        pad=args.pad,
+        variant=args.variant,
+        text_actions=not args.no_text_actions,
+    )
+    return CurationPipeline(
+        segmenter=segmenter,
+        track_source=track,
+        smoother=compose([JumpOutlierFilter(), SegmentMedianFilter(args.median_window)]),
+        labels=labels,
+        rewind=None if args.no_rewind else RewindConfig(gripper=args.rewind_gripper),
+    )
+
+
+def _settings(args: argparse.Namespace) -> dict[str, Any]:
+    keys = (
+        "variant",
+        "chunk",
+        "max_points",
+        "pad",
+        "no_text_actions",
+        "min_duration",
+        "track",
+        "calibration_demos",
+        "median_window",
+        "no_rewind",
+        "rewind_gripper",
+        "include_failed",
+    )
+    out: dict[str, Any] = {key: getattr(args, key) for key in keys}
+    out["demos"] = str(args.demos.resolve())
+    out["annotations"] = None if args.annotations is None else str(args.annotations.resolve())
+    return out
+
+
+def run_curate(args: argparse.Namespace) -> int:
+    """Run ``spr curate``; returns the exit status (errors are logged, naming demo and frame)."""
+    from spr_reference.curation.errors import CurationError
+    from spr_reference.curation.hdf5 import read_hdf5_episodes
+    from spr_reference.curation.preview import write_previews
+    from spr_reference.curation.records import RecordDataset, write_records
+    from spr_reference.sim.recording import DemoFileError
+
+    try:
+        if args.overwrite and args.out.exists():
+            shutil.rmtree(args.out)
+        episodes = read_hdf5_episodes(args.demos, include_failed=args.include_failed)
+        pipeline = build_pipeline(args, episodes)
+        summary = write_records(
+            episodes,
+            args.out,
+            pipeline,
+            settings=_settings(args),
+            demos_per_shard=args.demos_per_shard,
+            progress=not args.quiet,
+            skip_bad_demos=args.skip_bad_demos,
+        )
+        _log.info(
+            "%s: %d shards written, %d resumed, %d records; %d demos left out",
+            args.out,
+            summary.written,
+            summary.skipped,
+            summary.records,
+            len(summary.skipped_demos),
+        )
+        if args.preview:
+            paths = write_previews(RecordDataset(args.out), args.out / "preview", args.preview)
+            _log.info("wrote %d previews to %s", len(paths), args.out / "preview")
+    except CurationError as err:
+        hint = "" if args.skip_bad_demos or err.demo is None else " (--skip-bad-demos leaves such demos out)"
+        _log.error("curate failed: %s%s", err, hint)
+        return 1
+    except (DemoFileError, ValueError, OSError) as err:
+        _log.error("curate failed: %s", err)
+        return 1
+    return 0

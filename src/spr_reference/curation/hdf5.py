@@ -1,0 +1,102 @@
+"""Harness HDF5 demonstrations as :class:`~spr_reference.curation.episode.Episode` values.
+
+Reading and validation are the harness's own (:func:`spr_reference.sim.recording.read_demos`);
+this module only maps a validated :class:`~spr_reference.sim.recording.Demo` onto an episode:
+grip pixels from ``obs/grip_pixel`` (``-1`` = off-screen becomes NaN), frames from
+``obs/agentview_image`` when recorded, the gripper signal from the gripper command ``actions[:, 6]``,
+and the task's goals from the recorded task settings (robosuite tasks by name; LIBERO tasks from the
+goal section of their BDDL file).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+from collections.abc import Mapping
+from typing import Any, Final
+
+import numpy as np
+
+from spr_reference.curation.episode import Episode, GoalSpec, TaskStructure
+
+__all__ = ["episode_from_demo", "read_hdf5_episodes", "task_structure_from_settings"]
+
+_ROBOSUITE_GOALS: Final[dict[str, tuple[GoalSpec, ...]]] = {
+    "Lift": (GoalSpec("lift", "red cube"),),
+    "Stack": (GoalSpec("on", "red cube", "green cube"),),
+}
+_GOAL_SECTION: Final = re.compile(r"\(:goal(.*)", re.IGNORECASE | re.DOTALL)
+_PREDICATE: Final = re.compile(r"\((\w+)((?:\s+[^\s()]+)*)\s*\)")
+
+
+def task_structure_from_settings(env_args: Mapping[str, Any]) -> TaskStructure | None:
+    """The goals of the recorded task, or ``None`` when they are not all pick-and-place.
+
+    Example:
+        >>> task_structure_from_settings({"task": {"family": "robosuite", "env_class": "Lift"}}).goals
+        (GoalSpec(relation='lift', obj='red cube', target=None),)
+    """
+    task = env_args.get("task") or {}
+    if task.get("family") == "robosuite":
+        known = _ROBOSUITE_GOALS.get(str(task.get("env_class")))
+        return TaskStructure(known) if known else None
+    bddl = task.get("bddl_file")
+    if not bddl or not os.path.isfile(bddl):
+        return None
+    with open(bddl, encoding="utf-8") as fh:
+        match = _GOAL_SECTION.search(fh.read())
+    if match is None:
+        return None
+    from spr_reference.sim.expert import describe  # the harness's own object naming
+
+    goals: list[GoalSpec] = []
+    for name, args in _PREDICATE.findall(match.group(1)):
+        parts = args.split()
+        if name.lower() == "and":
+            continue
+        if name.lower() not in ("on", "in") or len(parts) != 2:
+            return None  # a drawer, a stove knob...: templates cannot describe it
+        goals.append(GoalSpec(name.lower(), describe(parts[0]), describe(parts[1])))
+    return TaskStructure(tuple(goals)) if goals else None
+
+
+def episode_from_demo(
+    demo: Any, *, task: TaskStructure | None, source: str = "", task_name: str = ""
+) -> Episode:
+    """An episode from a harness ``Demo`` (see the module docstring for the mapping)."""
+    from spr_reference.sim.recording import IMAGE_KEY
+
+    pixels = np.asarray(demo.obs["grip_pixel"], dtype=np.float64)
+    pixels[(pixels < 0).any(axis=1)] = np.nan
+    frames = demo.obs.get(IMAGE_KEY)
+    return Episode(
+        demo_id=demo.name,
+        instruction=demo.instruction,
+        actions=demo.actions,
+        frames=frames,
+        grip_pixels=pixels,
+        task=task,
+        meta={"source": source, "task": task_name, "init_state": demo.init_state, "success": demo.success},
+    )
+
+
+def read_hdf5_episodes(path: str | os.PathLike[str], *, include_failed: bool = False) -> list[Episode]:
+    """Every demo of a harness file as an episode (``/failed`` ones too when asked).
+
+    Raises:
+        spr_reference.sim.recording.DemoFileError: the file is missing or not a valid demo file.
+    """
+    from spr_reference.sim.recording import read_demos
+
+    demo_file = read_demos(path)
+    task = task_structure_from_settings(demo_file.env_args)
+    out = []
+    groups = [("", demo_file.demos)] + ([("failed/", demo_file.failed)] if include_failed else [])
+    for prefix, demos in groups:
+        for demo in demos:
+            episode = episode_from_demo(demo, task=task, source=os.fspath(path), task_name=demo_file.task)
+            if prefix:
+                episode = dataclasses.replace(episode, demo_id=prefix + demo.name)
+            out.append(episode)
+    return out

@@ -1,0 +1,32 @@
+"""Shared fixtures: synthetic pick-and-place episodes, and (sim) tiny demos recorded by the harness."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from spr_reference.curation import Episode
+
+from .synthetic import synthetic_episode
+
+
+@pytest.fixture
+def episode() -> Episode:
+    return synthetic_episode(0, n_goals=2)
+
+
+@pytest.fixture(scope="session")
+def sim_demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two lift demos with 128 px images, recorded by the harness (``spr collect``)."""
+    pytest.importorskip("robosuite")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from spr_reference.cli import main
+
+    path = tmp_path_factory.mktemp("demos") / "lift.hdf5"
+    status = main(
+        ["collect", "--task", "lift", "--episodes", "2", "--image-size", "128", "--out", str(path), "--quiet"]
+    )
+    assert status == 0
+    return path
