@@ -14,6 +14,7 @@ The core is pure Python (pydantic for configs); it never imports torch, a simula
 """
 
 from progress_monitor.actions import ActionDecoder
+from progress_monitor.adapters import MonitoredLeRobotPolicy, MonitoredPolicy
 from progress_monitor.config import (
     CountRegressionConfig,
     MonitorConfig,
@@ -39,6 +40,13 @@ from progress_monitor.errors import (
 )
 from progress_monitor.formatter import format_plan
 from progress_monitor.monitor import Decision, ProgressMonitor
+from progress_monitor.offline import (
+    CalibrationGrid,
+    LogFormatError,
+    RolloutLogWriter,
+    calibrate,
+    iter_episodes,
+)
 from progress_monitor.parser import parse_plan
 from progress_monitor.plan import Plan, Point, Subtask
 from progress_monitor.presets import PRESETS
@@ -55,13 +63,17 @@ __all__ = [
     "AllOf",
     "Anomaly",
     "AnyOf",
+    "CalibrationGrid",
     "ConfigError",
     "CountRegression",
     "CountRegressionConfig",
     "Decision",
     "Detector",
     "DetectorCheckError",
+    "LogFormatError",
     "MonitorConfig",
+    "MonitoredLeRobotPolicy",
+    "MonitoredPolicy",
     "Plan",
     "PlanError",
     "PlanParseError",
@@ -72,13 +84,16 @@ __all__ = [
     "ReverseReplay",
     "RewindConfig",
     "RewindScheduler",
+    "RolloutLogWriter",
     "StateError",
     "StateRecorder",
     "Subtask",
     "TrajectoryStagnation",
     "TrajectoryStagnationConfig",
     "__version__",
+    "calibrate",
     "check_detector",
     "format_plan",
+    "iter_episodes",
     "parse_plan",
 ]

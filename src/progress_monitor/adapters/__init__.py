@@ -1,0 +1,31 @@
+"""Adapters that put the monitor inside other people's policy loops.
+
+- :class:`MonitoredPolicy`: openpi-style policies (``infer(obs) -> dict``) and plain callables.
+- :class:`MonitoredLeRobotPolicy`: LeRobot-style policies (``select_action``,
+  ``predict_action_chunk``, ``reset``), without importing lerobot.
+- ``ProgressMonitorWrapper``: a gymnasium wrapper reporting the decision in ``info``; loaded
+  lazily, it needs ``pip install progress-monitor[gym]``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from progress_monitor.adapters.lerobot import MonitoredLeRobotPolicy
+from progress_monitor.adapters.monitored_policy import AnswerReader, MonitoredPolicy, read_answer
+
+__all__ = [
+    "AnswerReader",
+    "MonitoredLeRobotPolicy",
+    "MonitoredPolicy",
+    "ProgressMonitorWrapper",
+    "read_answer",
+]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "ProgressMonitorWrapper":
+        from progress_monitor.adapters.gym_wrapper import ProgressMonitorWrapper
+
+        return ProgressMonitorWrapper
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,346 @@
+"""The ``progress-monitor`` command: ``replay`` and ``calibrate`` over recorded rollouts.
+
+Exit codes: 0 done; 1 bad or empty input (a bad record with ``--strict``, no episode found, a plot
+that cannot be drawn); 2 usage errors (bad arguments, a bad config or labels file, a log path that
+names nothing); 3 calibration found no configuration within the false-alarm budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any, Final, TextIO
+
+from progress_monitor.config import MonitorConfig
+from progress_monitor.errors import ConfigError
+from progress_monitor.offline.calibrate import CalibrationGrid, CalibrationResult, calibrate
+from progress_monitor.offline.logs import Episode, LogFormatError, iter_episodes
+from progress_monitor.offline.metrics import MetricsAccumulator, markdown_table
+from progress_monitor.offline.progress import Progress
+from progress_monitor.offline.replay import EpisodeReplay, replay
+
+__all__ = ["main"]
+
+EXIT_OK: Final = 0
+EXIT_BAD_INPUT: Final = 1
+EXIT_USAGE: Final = 2
+EXIT_INFEASIBLE: Final = 3
+_MAX_WARNINGS: Final = 20
+
+
+class _UsageError(Exception):
+    pass
+
+
+class _InputError(Exception):
+    pass
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers, actual value: {text!r}"
+        ) from None
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, actual value: {text!r}"
+        ) from None
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="progress-monitor", description="Offline tools for the progress monitor."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("logs", nargs="+", help="log files, directories or glob patterns (either format)")
+    common.add_argument("--labels", type=Path, help="JSON object: episode id -> success (true/false)")
+    common.add_argument(
+        "--query-every", type=int, default=1, metavar="K", help="spr logs: keep every K-th prediction frame"
+    )
+    common.add_argument("--strict", action="store_true", help="stop at the first bad record (exit 1)")
+    common.add_argument("--quiet", action="store_true", help="no progress or warnings on stderr")
+
+    rp = sub.add_parser("replay", parents=[common], help="run detector configurations over recorded rollouts")
+    rp.add_argument(
+        "-c",
+        "--config",
+        action="append",
+        default=None,
+        metavar="CFG",
+        help="a MonitorConfig JSON file or preset:NAME (repeatable; default preset:paper)",
+    )
+    rp.add_argument("--firings", choices=("none", "first", "all"), default="first", help="firings to print")
+    rp.add_argument(
+        "--per-detector", action="store_true", help="also replay each detector of every config on its own"
+    )
+    rp.add_argument("--json", type=Path, metavar="OUT", help="also write the metrics as JSON")
+    rp.add_argument("--plot", type=Path, metavar="OUT.png", help="draw a timeline (needs matplotlib)")
+    rp.add_argument("--plot-episodes", type=int, default=6, metavar="N", help="episodes in the timeline")
+
+    cp = sub.add_parser("calibrate", parents=[common], help="choose parameters with false alarms <= alpha")
+    cp.add_argument("--alpha", type=float, required=True, help="false-alarm level on successes, in (0, 1)")
+    cp.add_argument(
+        "--base", default="preset:paper", metavar="CFG", help="config whose other settings are kept"
+    )
+    grid = CalibrationGrid()
+    cp.add_argument("--count-windows", type=_ints, default=grid.count_windows, metavar="3,4,...")
+    cp.add_argument("--count-confirms", type=_ints, default=grid.count_confirms, metavar="2,...")
+    cp.add_argument("--stagnation-windows", type=_ints, default=grid.stagnation_windows, metavar="4,8,...")
+    cp.add_argument("--tolerances", type=_floats, default=grid.stagnation_tolerances, metavar="0,1,...")
+    cp.add_argument("--holdout", type=float, default=0.3, help="fraction held out as the test split")
+    cp.add_argument("--seed", type=int, default=0, help="seed of the calibration/test split")
+    cp.add_argument("--out", type=Path, metavar="CFG.json", help="write the chosen MonitorConfig here")
+    cp.add_argument("--json", type=Path, metavar="OUT", help="write the full calibration report as JSON")
+    return parser
+
+
+def _config(spec: str) -> MonitorConfig:
+    try:
+        return MonitorConfig.from_file(spec)
+    except ConfigError as err:
+        raise _UsageError(f"bad config {spec!r}: {err}") from None
+
+
+def _config_name(spec: str, taken: set[str]) -> str:
+    name = spec.removeprefix("preset:") if spec.startswith("preset:") else Path(spec).stem
+    base, i = name, 2
+    while name in taken:
+        name, i = f"{base}-{i}", i + 1
+    taken.add(name)
+    return name
+
+
+def _labels(path: Path | None) -> dict[str, bool] | None:
+    if path is None:
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise _UsageError(f"cannot read labels file {str(path)!r}: {err.strerror}") from None
+    except json.JSONDecodeError as err:
+        raise _UsageError(f"{path}:{err.lineno}: labels file is not valid JSON: {err.msg}") from None
+    if not isinstance(data, dict) or not all(isinstance(v, bool) for v in data.values()):
+        raise _UsageError(f"{path}: labels must be a JSON object of episode id -> true/false")
+    return data
+
+
+class _Reader:
+    """Streams episodes, reporting (or, with --strict, raising on) bad records, with progress."""
+
+    def __init__(self, args: argparse.Namespace, label: str, stderr: TextIO) -> None:
+        self.args, self.stderr = args, stderr
+        self.bad = 0
+        self.progress = Progress(label, stream=stderr, enabled=not args.quiet)
+        self.labels = _labels(args.labels)
+        if args.query_every < 1:
+            raise _UsageError(f"--query-every must be >= 1, actual value: {args.query_every}")
+
+    def warn(self, err: LogFormatError) -> None:
+        if self.args.strict:
+            raise _InputError(str(err))
+        self.bad += 1
+        if not self.args.quiet and self.bad <= _MAX_WARNINGS:
+            self.stderr.write(f"warning: {err} (skipped)\n")
+
+    def episodes(self) -> Iterator[Episode]:
+        try:
+            yield from iter_episodes(
+                self.args.logs, on_error=self.warn, labels=self.labels, query_every=self.args.query_every
+            )
+        except FileNotFoundError as err:
+            raise _UsageError(str(err)) from None
+
+    def close(self) -> None:
+        self.progress.close()
+        if self.bad and not self.args.quiet:
+            self.stderr.write(f"warning: {self.bad} bad record(s) skipped\n")
+
+
+def _per_detector(configs: dict[str, MonitorConfig]) -> dict[str, MonitorConfig]:
+    """Each config's detectors alone: ``NAME:count`` and ``NAME:stagnation``, when both are enabled."""
+    out = {}
+    for name, config in configs.items():
+        if config.count.enabled and config.stagnation.enabled:
+            off_stag = config.stagnation.model_copy(update={"enabled": False})
+            off_count = config.count.model_copy(update={"enabled": False})
+            out[f"{name}:count"] = config.model_copy(update={"stagnation": off_stag})
+            out[f"{name}:stagnation"] = config.model_copy(update={"count": off_count})
+    return out
+
+
+def _print_firings(result: EpisodeReplay, mode: str, out: TextIO) -> None:
+    for name, firings in result.firings.items():
+        for firing in firings if mode == "all" else firings[:1]:
+            step = "" if firing.env_step is None else f", env step {firing.env_step}"
+            out.write(
+                f"{result.episode_id} [{name}] fired at query {firing.query}{step}: "
+                f"{firing.detector}: {firing.reason}\n"
+            )
+
+
+def _replay(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    specs = args.config or ["preset:paper"]
+    taken: set[str] = set()
+    configs = {_config_name(spec, taken): _config(spec) for spec in specs}
+    if args.per_detector:
+        configs = {**configs, **_per_detector(configs)}
+    reader = _Reader(args, "replay", err)
+    metrics = {name: MetricsAccumulator(name) for name in configs}
+    shown: list[EpisodeReplay] = []
+    episodes = 0
+    for result in replay(reader.episodes(), configs):
+        episodes += 1
+        reader.progress.update()
+        if args.firings != "none":
+            _print_firings(result, args.firings, out)
+        for name, acc in metrics.items():
+            first = result.first(name)
+            acc.add(
+                success=result.success,
+                first_detection=None if first is None else first.index,
+                queries=result.queries,
+            )
+        if args.plot is not None and len(shown) < args.plot_episodes:
+            shown.append(result)
+    reader.close()
+    if not episodes:
+        raise _InputError(f"no episode found in {' '.join(args.logs)}")
+    results = [acc.result() for acc in metrics.values()]
+    out.write("\n" + markdown_table(results) + "\n")
+    if args.json is not None:
+        report = {
+            "configs": {n: c.model_dump(mode="json") for n, c in configs.items()},
+            "metrics": [m.to_dict() for m in results],
+            "bad_records": reader.bad,
+        }
+        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    if args.plot is not None:
+        from progress_monitor.offline.plots import plot_timeline
+
+        try:
+            plot_timeline(shown, args.plot)
+        except ImportError as error:
+            raise _InputError(str(error)) from None
+        out.write(f"timeline written to {args.plot}\n")
+    return EXIT_OK
+
+
+def _describe(config: MonitorConfig) -> str:
+    c, s = config.count, config.stagnation
+    parts = []
+    if c.enabled:
+        parts.append(f"count window={c.window} confirm={c.confirm}")
+    if s.enabled:
+        parts.append(f"stagnation window={s.window} tolerance={s.tolerance:g}")
+    return ", ".join(parts) or "(no detector enabled)"
+
+
+def _calibration_report(result: CalibrationResult, out: TextIO) -> None:
+    out.write(
+        f"calibration: alpha={result.alpha:g}, {result.calibration_successes} calibration successes, "
+        f"holdout={result.holdout:g}, seed={result.seed}, {len(result.chains)} chain(s)\n\n"
+    )
+    out.write(
+        "| chain | budget | allowed false alarms | chosen | false alarms | recall | queries to detection |\n"
+    )
+    out.write("|---|---|---|---|---|---|---|\n")
+    for p in result.picks:
+        m = p.calibration
+        recall = "-" if m is None or m.recall is None else f"{m.recall:.3f}"
+        ttd = (
+            "-" if m is None or m.mean_queries_to_detection is None else f"{m.mean_queries_to_detection:.1f}"
+        )
+        chosen = "none" if p.config is None else f"[{p.position}] {_describe(p.config)}"
+        out.write(
+            f"| {p.chain} | {p.budget:.4g} | {p.allowed} | {chosen} | {p.calibration_false_alarms} "
+            f"| {recall} | {ttd} |\n"
+        )
+    for note in result.notes:
+        out.write(f"\nnote: {note}\n")
+    if result.notes:
+        out.write("\n")
+    if result.chosen is not None and result.config is not None:
+        out.write(f"\nchosen: chain {result.chosen.chain}: {_describe(result.config)}\n")
+        if result.test is not None and result.test.episodes:
+            out.write("\nheld-out test split:\n\n" + markdown_table([result.test]) + "\n")
+
+
+def _calibrate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    base = _config(args.base)
+    try:
+        grid = CalibrationGrid(
+            args.count_windows, args.count_confirms, args.stagnation_windows, args.tolerances
+        )
+    except ConfigError as error:
+        raise _UsageError(str(error)) from None
+    reader = _Reader(args, "calibrate", err)
+    try:
+        result = calibrate(
+            reader.episodes(),
+            args.alpha,
+            base=base,
+            grid=grid,
+            holdout=args.holdout,
+            seed=args.seed,
+            on_episode=lambda _: reader.progress.update(),
+        )
+    except ConfigError as error:
+        raise _UsageError(str(error)) from None
+    reader.close()
+    if reader.progress.count == 0:
+        raise _InputError(f"no episode found in {' '.join(args.logs)}")
+    _calibration_report(result, out)
+    if args.json is not None:
+        args.json.write_text(json.dumps(result.to_dict(), indent=2) + "\n", encoding="utf-8")
+    if result.config is None:
+        err.write("error: no configuration keeps false alarms within alpha; nothing written\n")
+        return EXIT_INFEASIBLE
+    if args.out is not None:
+        args.out.write_text(result.config.model_dump_json(indent=2) + "\n", encoding="utf-8")
+        out.write(f"config written to {args.out}\n")
+    return EXIT_OK
+
+
+def main(
+    argv: Sequence[str] | None = None, *, stdout: TextIO | None = None, stderr: TextIO | None = None
+) -> int:
+    """Run the command line; returns the exit code (see the module docstring).
+
+    Example:
+        >>> main(["replay", "no/such/dir/*.jsonl", "--quiet"], stderr=sys.stdout)
+        progress-monitor: error: no log file matches 'no/such/dir/*.jsonl'
+        2
+    """
+    out = sys.stdout if stdout is None else stdout
+    err = sys.stderr if stderr is None else stderr
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:
+        return int(exit_.code or 0)
+    command: Any = _replay if args.command == "replay" else _calibrate
+    try:
+        code: int = command(args, out, err)
+    except _UsageError as error:
+        err.write(f"progress-monitor: error: {error}\n")
+        return EXIT_USAGE
+    except _InputError as error:
+        err.write(f"progress-monitor: error: {error}\n")
+        return EXIT_BAD_INPUT
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,306 @@
+"""Rollout logs: our per-query JSONL schema, its atomic writer, and streaming readers.
+
+Two formats are read, detected by content (never by file name):
+
+- **rollout** (ours, written by :class:`~progress_monitor.offline.writer.RolloutLogWriter`): JSON
+  Lines, one record per line. A ``header`` line, then per episode its ``query`` records followed
+  by one ``episode`` record.
+  The full schema is in ``docs/integration.md``.
+- **spr** (the public SPR evaluation): one file per episode holding per-frame dicts with
+  ``timestep``, ``subtask_count``, ``trajectory``, ``subtask_points``, ``reset_mode``,
+  ``reset_counter``, ``action`` and ``done``, as a JSON array, an object with a ``frames`` list,
+  or JSON Lines.
+
+Readers yield one :class:`Episode` at a time, so memory stays bounded by the longest episode.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final, Literal
+
+from progress_monitor.errors import PlanError, ProgressMonitorError
+from progress_monitor.plan import Plan, Subtask
+
+__all__ = [
+    "ROLLOUT_FORMAT",
+    "ROLLOUT_VERSION",
+    "SPR_FRAME_FIELDS",
+    "Episode",
+    "LogFormat",
+    "LogFormatError",
+    "QueryRecord",
+    "detect_format",
+    "expand_sources",
+    "iter_episodes",
+    "spr_frame_plan",
+]
+
+ROLLOUT_FORMAT: Final = "progress-monitor/rollout"
+"""The ``format`` field of our log's header line."""
+ROLLOUT_VERSION: Final = 1
+"""The schema version written in the header; readers accept this version only."""
+SPR_FRAME_FIELDS: Final = (
+    "timestep",
+    "subtask_count",
+    "trajectory",
+    "subtask_points",
+    "reset_mode",
+    "reset_counter",
+    "action",
+    "done",
+)
+"""The fields of a public SPR per-frame log record."""
+_SPR_REQUIRED: Final = ("timestep", "subtask_count", "trajectory")
+_RECORD_TYPES: Final = frozenset({"header", "query", "episode"})
+_LOG_SUFFIXES: Final = (".jsonl", ".json")
+
+LogFormat = Literal["rollout", "spr"]
+ErrorHandler = Callable[["LogFormatError"], None]
+
+
+class LogFormatError(ProgressMonitorError, ValueError):
+    """A log record could not be read; the message names the file and the line.
+
+    Attributes:
+        path: the file.
+        line: 1-based line number (0 when the problem concerns the whole file).
+        detail: what was wrong.
+
+    Example:
+        >>> str(LogFormatError("runs/a.jsonl", 12, "not valid JSON at column 5: Expecting ','"))
+        "runs/a.jsonl:12: not valid JSON at column 5: Expecting ','"
+    """
+
+    def __init__(self, path: str | Path, line: int, detail: str) -> None:
+        self.path = str(path)
+        self.line = line
+        self.detail = detail
+        where = f"{self.path}:{line}" if line else self.path
+        super().__init__(f"{where}: {detail}")
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (LogFormatError, (self.path, self.line, self.detail))
+
+
+@dataclass(frozen=True, slots=True)
+class QueryRecord:
+    """One model query of a recorded episode.
+
+    Attributes:
+        query: 0-based query index within the episode.
+        env_step: environment step at which the model was queried, if known.
+        instruction: the instruction the model was given, if recorded.
+        answer: the model's answer text, or ``None``.
+        plan: the parsed plan (used when there is no answer text), or ``None``.
+        decision: the recording monitor's decision event (:meth:`Decision.to_event`), or ``None``.
+        rewinding: the answer was given under a rewind instruction in the recorded run.
+        line: where the record is in its file (1-based; 0 for array-based files).
+    """
+
+    query: int
+    env_step: int | None
+    instruction: str | None
+    answer: str | None
+    plan: Plan | None
+    decision: Mapping[str, Any] | None
+    rewinding: bool
+    line: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Episode:
+    """One recorded episode: its queries and its outcome.
+
+    Attributes:
+        episode_id: the id (ours: as written; spr: the file's path without its suffix).
+        source: the file it came from.
+        format: ``"rollout"`` or ``"spr"``.
+        task: the task instruction, if known.
+        success: whether the episode succeeded; ``None`` when unlabelled.
+        length: episode length in environment steps, if known.
+        queries: the model queries, in order.
+        extra: other fields of the episode record.
+    """
+
+    episode_id: str
+    source: str
+    format: LogFormat
+    task: str | None
+    success: bool | None
+    length: int | None
+    queries: tuple[QueryRecord, ...]
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+
+def expand_sources(sources: Iterable[str | Path]) -> Iterator[Path]:
+    """Files named by ``sources``: files as given, directories searched recursively for ``*.jsonl``
+    and ``*.json``, anything else as a glob pattern; sorted within each source, no duplicates.
+
+    Raises:
+        FileNotFoundError: a source names nothing.
+    """
+    seen: set[Path] = set()
+    for source in sources:
+        path = Path(source)
+        if path.is_file():
+            found = [path]
+        elif path.is_dir():
+            found = sorted(p for p in path.rglob("*") if p.is_file() and p.suffix in _LOG_SUFFIXES)
+        else:
+            found = sorted(Path(p) for p in glob.glob(str(source), recursive=True) if Path(p).is_file())
+            if not found:
+                raise FileNotFoundError(f"no log file matches {str(source)!r}")
+        for p in found:
+            if p not in seen:
+                seen.add(p)
+                yield p
+
+
+def detect_format(path: str | Path) -> LogFormat:
+    """Which log format ``path`` holds, read from its first line.
+
+    Raises:
+        LogFormatError: the file is empty or holds neither format.
+    """
+    with open(path, encoding="utf-8") as file:
+        first = ""
+        for line in file:
+            if line.strip():
+                first = line.strip()
+                break
+    if not first:
+        raise LogFormatError(path, 0, "the file is empty")
+    if first.startswith("["):
+        return "spr"
+    try:
+        record = json.loads(first)
+    except json.JSONDecodeError:
+        return "spr"  # a pretty-printed JSON object: the spr {"frames": [...]} layout
+    if isinstance(record, dict) and record.get("type") in _RECORD_TYPES:
+        return "rollout"
+    if isinstance(record, dict) and ("timestep" in record or "frames" in record):
+        return "spr"
+    raise LogFormatError(
+        path, 1, "neither a rollout log record (with 'type') nor an SPR frame (with 'timestep')"
+    )
+
+
+def iter_episodes(
+    sources: Iterable[str | Path],
+    *,
+    on_error: ErrorHandler | None = None,
+    labels: Mapping[str, bool] | None = None,
+    query_every: int = 1,
+) -> Iterator[Episode]:
+    """Stream the episodes of every log in ``sources`` (see :func:`expand_sources`), one at a time.
+
+    Args:
+        sources: files, directories or glob patterns, in either format.
+        on_error: called with each :class:`LogFormatError`; the bad record (or file) is skipped and
+            reading goes on. ``None`` raises the first error instead.
+        labels: episode id -> success, overriding what the logs say.
+        query_every: for spr logs, keep every ``query_every``-th frame that holds a prediction
+            (for logs that repeat the last prediction on every frame of an action chunk).
+
+    Raises:
+        LogFormatError: a bad record, when ``on_error`` is ``None``.
+        FileNotFoundError: a source names nothing.
+    """
+    if isinstance(query_every, bool) or not isinstance(query_every, int) or query_every < 1:
+        raise ValueError(f"query_every must be an integer >= 1, actual value: {query_every!r}")
+    from progress_monitor.offline import _readers
+
+    def fail(err: LogFormatError) -> None:
+        if on_error is None:
+            raise err
+        on_error(err)
+
+    for path in expand_sources(sources):
+        try:
+            kind = detect_format(path)
+        except LogFormatError as err:
+            fail(err)
+            continue
+        except (OSError, UnicodeDecodeError) as err:
+            fail(LogFormatError(path, 0, f"cannot read the file: {err}"))
+            continue
+        if kind == "rollout":
+            episodes = _readers.read_rollout(path, fail)
+        else:
+            episodes = _readers.read_spr(path, fail, query_every)
+        try:
+            for episode in episodes:
+                label = None if labels is None else _label(labels, episode)
+                if label is not None:
+                    episode = Episode(
+                        episode.episode_id,
+                        episode.source,
+                        episode.format,
+                        episode.task,
+                        label,
+                        episode.length,
+                        episode.queries,
+                        episode.extra,
+                    )
+                yield episode
+        except (OSError, UnicodeDecodeError) as err:
+            # The rest of this file is unreadable; the episodes read before it were yielded.
+            fail(LogFormatError(path, 0, f"cannot read the rest of the file: {err}"))
+
+
+def _label(labels: Mapping[str, bool], episode: Episode) -> bool | None:
+    # An id, then the file path, then (spr, one episode a file) the file name without its suffix.
+    keys = [episode.episode_id, episode.source]
+    if episode.format == "spr":
+        keys.append(Path(episode.source).stem)
+    for key in keys:
+        if key in labels:
+            return bool(labels[key])
+    return None
+
+
+def _integral(value: Any) -> Any:
+    # JSON writers often turn integers into floats (82.0); keep those, leave the rest for Plan to reject.
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+def _points(value: Any, name: str) -> tuple[tuple[Any, ...], ...]:
+    if not isinstance(value, list):
+        raise PlanError(f"{name} must be a list of [x, y] pairs, actual value: {value!r}")
+    out = []
+    for p in value:
+        if not isinstance(p, list):
+            raise PlanError(f"{name} must be a list of [x, y] pairs, actual value: {value!r}")
+        out.append(tuple(_integral(v) for v in p))
+    return tuple(out)
+
+
+def spr_frame_plan(frame: Mapping[str, Any]) -> Plan:
+    """The plan an SPR frame records: count, points-only subtasks and trajectory.
+
+    Raises:
+        PlanError: a value is out of range or malformed.
+
+    Example:
+        >>> frame = {"subtask_count": 1, "subtask_points": [[10, 20]], "trajectory": [[5.0, 5]]}
+        >>> plan = spr_frame_plan(frame)
+        >>> plan.count, plan.next_point, plan.trajectory
+        (1, Point(x=10, y=20), (Point(x=5, y=5),))
+    """
+    points = frame.get("subtask_points")
+    trajectory = frame.get("trajectory")
+    subtasks = None
+    if points is not None:
+        subtasks = tuple(Subtask(None, p) for p in _points(points, "subtask_points"))  # type: ignore[arg-type]
+    return Plan(
+        count=_integral(frame.get("subtask_count")),
+        subtasks=subtasks,
+        trajectory=None if trajectory is None else _points(trajectory, "trajectory"),  # type: ignore[arg-type]
+    )

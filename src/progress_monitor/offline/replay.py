@@ -1,0 +1,183 @@
+"""Offline replay: run detector configurations over recorded episodes and say when each fires.
+
+Replay is *detection only*. For every configuration a fresh detector
+(:func:`~progress_monitor.monitor.build_detector`) reads the recorded answers in order:
+
+- answers recorded under a rewind instruction are skipped (they answer another prompt), and the
+  detector is reset when a recorded rewind ends, as the recording monitor cleared its history;
+- answer text is parsed with the configuration's ``parse`` mode; without text the recorded plan
+  is used; an unreadable answer is a query without a reading (the detector's ``on_missing``);
+- after a firing the detector is reset and replay goes on. The first firing is exact; later ones
+  are indicative only, because the real run would have diverged once a rewind started.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
+
+from progress_monitor.actions import ActionDecoder
+from progress_monitor.config import MonitorConfig
+from progress_monitor.detectors import Detector
+from progress_monitor.errors import PlanParseError
+from progress_monitor.monitor import build_detector
+from progress_monitor.offline.logs import Episode, QueryRecord
+from progress_monitor.parser import parse_plan
+from progress_monitor.plan import Plan
+
+__all__ = ["EpisodeReplay", "Firing", "replay", "replay_episode"]
+
+Configs = Mapping[str, MonitorConfig | Detector]
+
+
+@dataclass(frozen=True, slots=True)
+class Firing:
+    """One firing of a configuration during replay.
+
+    Attributes:
+        index: the position of that query in the episode (0-based), for time to detection.
+        query: the recorded index of the query at which it fired.
+        env_step: that query's environment step, if recorded.
+        detector: the detector that fired.
+        reason: its explanation.
+    """
+
+    index: int
+    query: int
+    env_step: int | None
+    detector: str
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeReplay:
+    """What every configuration did on one episode.
+
+    Attributes:
+        episode_id: the episode's id.
+        source: the log file.
+        task: the task instruction, if known.
+        success: the label (``None``: unlabelled).
+        queries: the number of recorded queries.
+        counts: the remaining-subtask count read at each query (``None`` where absent or skipped).
+        firings: configuration name -> its firings, in order.
+    """
+
+    episode_id: str
+    source: str
+    task: str | None
+    success: bool | None
+    queries: int
+    counts: tuple[int | None, ...]
+    firings: Mapping[str, tuple[Firing, ...]]
+
+    def first(self, config: str) -> Firing | None:
+        """The first firing of ``config``, or ``None`` if it never fired."""
+        fired = self.firings[config]
+        return fired[0] if fired else None
+
+
+def read_plan(
+    record: QueryRecord, *, strict: bool, action_decoder: ActionDecoder | None = None
+) -> Plan | None:
+    """The plan of one recorded query as a monitor with ``parse`` = strict/lenient would read it.
+
+    Action tokens cannot be decoded offline without ``action_decoder``; since no detector reads the
+    actions, a strict parse that fails on the actions alone falls back to the rest of the answer.
+    """
+    if record.answer is None:
+        return record.plan
+    try:
+        return parse_plan(record.answer, strict=strict, action_decoder=action_decoder)
+    except PlanParseError as err:
+        if err.field != "actions":
+            return None
+    lenient = parse_plan(record.answer, strict=False, action_decoder=action_decoder)
+    return lenient if all(p.startswith("actions:") for p in lenient.problems) else None
+
+
+def _detector(spec: MonitorConfig | Detector) -> tuple[Detector, bool]:
+    if isinstance(spec, MonitorConfig):
+        return build_detector(spec), spec.parse == "strict"
+    if isinstance(spec, Detector):
+        spec.reset()
+        return spec, False
+    raise TypeError(
+        f"a configuration must be a MonitorConfig or a Detector, actual type: {type(spec).__name__}"
+    )
+
+
+def replay_episode(
+    episode: Episode,
+    configs: Configs,
+    *,
+    action_decoder: ActionDecoder | None = None,
+    first_only: bool = False,
+) -> EpisodeReplay:
+    """Replay one episode under every configuration of ``configs`` (name -> config or detector).
+
+    With ``first_only`` each configuration stops at its first firing (all that metrics and
+    calibration need).
+
+    Example:
+        >>> from progress_monitor import MonitorConfig, Plan
+        >>> from progress_monitor.offline.logs import Episode, QueryRecord
+        >>> qs = tuple(QueryRecord(i, None, None, None, Plan(count=c), None, False)
+        ...            for i, c in enumerate([2, 3, 3, 1]))
+        >>> ep = Episode("ep0", "-", "rollout", "task", False, None, qs)
+        >>> replay_episode(ep, {"paper": MonitorConfig.preset("paper")}).first("paper").query
+        2
+    """
+    plans: dict[bool, list[Plan | None]] = {}
+
+    def plans_for(strict: bool) -> list[Plan | None]:
+        if strict not in plans:
+            plans[strict] = [
+                read_plan(q, strict=strict, action_decoder=action_decoder) for q in episode.queries
+            ]
+        return plans[strict]
+
+    firings: dict[str, tuple[Firing, ...]] = {}
+    for name, spec in configs.items():
+        detector, strict = _detector(spec)
+        read = plans_for(strict)
+        fired: list[Firing] = []
+        was_rewinding = False
+        for index, (record, plan) in enumerate(zip(episode.queries, read, strict=True)):
+            if record.rewinding:
+                was_rewinding = True
+                continue
+            if was_rewinding:
+                detector.reset()
+                was_rewinding = False
+            anomaly = detector.update(record.query, plan)
+            if anomaly is not None:
+                fired.append(Firing(index, record.query, record.env_step, anomaly.detector, anomaly.reason))
+                if first_only:
+                    break
+                detector.reset()
+        firings[name] = tuple(fired)
+    lenient = plans[next(iter(plans))] if plans else []
+    counts = tuple(
+        None if record.rewinding or plan is None else plan.count
+        for record, plan in zip(episode.queries, lenient, strict=True)
+    )
+    return EpisodeReplay(
+        episode.episode_id,
+        episode.source,
+        episode.task,
+        episode.success,
+        len(episode.queries),
+        counts,
+        firings,
+    )
+
+
+def replay(
+    episodes: Iterable[Episode], configs: Configs, *, action_decoder: ActionDecoder | None = None
+) -> Iterator[EpisodeReplay]:
+    """Replay each episode in turn (lazily: one episode in memory at a time)."""
+    if not configs:
+        raise ValueError("replay needs at least one configuration")
+    for episode in episodes:
+        yield replay_episode(episode, configs, action_decoder=action_decoder)
