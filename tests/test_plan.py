@@ -31,7 +31,10 @@ BOWL = Subtask("pick up the black bowl", Point(82, 146))
         ),
         ({"depth": (0, 128)}, "depth[1] must be an integer in [0, 127], actual value: 128"),
         ({"actions": ((0.0, float("nan")),)}, "actions[0][1] must be finite, actual value: nan"),
-        ({"actions": ((0.0,), (0.0, 1.0))}, "action rows must all have the same length, actual lengths: [1, 2]"),
+        (
+            {"actions": ((0.0,), (0.0, 1.0))},
+            "action rows must all have the same length, actual lengths: [1, 2]",
+        ),
         ({"actions": (("a",),)}, "actions must be rows of numbers"),
         ({"subtasks": ("pick",)}, "subtasks[0] must be a Subtask, actual value: 'pick'"),
         (
