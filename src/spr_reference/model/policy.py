@@ -1,0 +1,137 @@
+"""Inference: a trained checkpoint as a policy of the harness runner.
+
+``SPRPolicy(observation, instruction)`` encodes the image(s) and instruction, decodes a
+constrained answer, and returns an :class:`SPROutput`: the canonical text, the parsed
+:class:`~progress_monitor.Plan` (its ``actions`` un-normalised with the dataset's q01/q99 by
+:class:`progress_monitor.ActionDecoder`) and the action chunk as a ``(K, 7)`` array. The runner
+reads ``answer`` (the plan: the text holds ``<ACT_k>`` tokens, which only a parser with this
+model's action decoder can read) and ``actions``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from progress_monitor import ActionDecoder, Plan, parse_plan
+from spr_reference.model.checkpoint import Checkpoint, load_checkpoint
+from spr_reference.model.decoding import greedy_decode
+from spr_reference.model.grammar import Grammar
+from spr_reference.model.network import resize_uint8
+from spr_reference.model.tokenizer import SPRTokenizer, token_to_bin
+
+__all__ = ["PRETRAINED", "SPROutput", "SPRPolicy", "pretrained_path"]
+
+PRETRAINED: tuple[str, ...] = ("lift",)
+"""Tasks with a checkpoint shipped in ``spr_reference/model/checkpoints/``."""
+
+
+def pretrained_path(task: str = "lift") -> Path:
+    """Path of the shipped checkpoint of ``task``; ``KeyError`` lists the shipped tasks."""
+    if task not in PRETRAINED:
+        raise KeyError(f"no shipped checkpoint for task {task!r}; shipped: {list(PRETRAINED)}")
+    return Path(__file__).resolve().parent / "checkpoints" / f"{task}.safetensors"
+
+
+@dataclass(frozen=True)
+class SPROutput:
+    """One query's result.
+
+    Attributes:
+        text: the canonical answer text (actions as ``<ACT_k>`` tokens).
+        plan: the parsed plan, with continuous actions.
+        actions: the action chunk ``(K, 7)`` (zeros ``(0, 7)`` for a model without actions).
+        ids: the answer token ids.
+    """
+
+    text: str
+    plan: Plan
+    actions: NDArray[np.float64]
+    ids: tuple[int, ...]
+
+    @property
+    def answer(self) -> Plan:
+        """What the harness runner and the monitor read: the parsed plan."""
+        return self.plan
+
+
+class SPRPolicy:
+    """A trained SPR model behind the ``policy(observation, instruction)`` interface.
+
+    Args:
+        checkpoint: a loaded checkpoint (see :meth:`from_checkpoint`).
+        threads: torch threads used for each query (``None``: leave torch's setting). One thread
+            is the default: on a shared 2-core machine a second thread mostly waits for a core.
+
+    Example:
+        >>> policy = SPRPolicy.from_checkpoint("out/model.safetensors")  # doctest: +SKIP
+        >>> out = policy(observation, "lift the red cube")  # doctest: +SKIP
+        >>> out.plan.count, out.actions.shape  # doctest: +SKIP
+        (1, (8, 7))
+    """
+
+    def __init__(self, checkpoint: Checkpoint, *, threads: int | None = 1) -> None:
+        self.checkpoint = checkpoint
+        self.net = checkpoint.net.eval()
+        self.tokenizer: SPRTokenizer = checkpoint.tokenizer
+        self.grammar = Grammar(self.tokenizer, checkpoint.config.answer)
+        stats = checkpoint.stats
+        self.decoder = ActionDecoder(token_to_bin=token_to_bin, q01=stats.q01, q99=stats.q99, mask=stats.mask)
+        self.threads = threads
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, *, threads: int | None = 1) -> SPRPolicy:
+        """Load a policy; raises :class:`~spr_reference.model.errors.CheckpointError` naming the file."""
+        return cls(load_checkpoint(path), threads=threads)
+
+    @classmethod
+    def pretrained(cls, task: str = "lift", *, threads: int | None = 1) -> SPRPolicy:
+        """The checkpoint shipped inside the package for ``task`` (see ``docs/model.md``).
+
+        Raises:
+            KeyError: no checkpoint ships for ``task``; the message lists those that do.
+        """
+        path = pretrained_path(task)
+        return cls.from_checkpoint(path, threads=threads)
+
+    def reset(self) -> None:
+        """Nothing to clear: the model is stateless across queries."""
+
+    def _image(self, image: Any) -> torch.Tensor:
+        arr = np.ascontiguousarray(np.asarray(image, dtype=np.uint8))
+        if arr.ndim != 3 or arr.shape[2] != 3:
+            raise ValueError(f"an image must be (H, W, 3) uint8, actual shape: {arr.shape}")
+        return resize_uint8(torch.from_numpy(arr)[None], self.checkpoint.config.image_size)
+
+    def __call__(self, observation: Any, instruction: str) -> SPROutput:
+        """Answer one query.
+
+        Args:
+            observation: an object with ``image`` (and ``wrist_image`` for wrist models), or
+                the ``(H, W, 3)`` uint8 image itself.
+            instruction: the instruction (the task's, or the rewind instruction).
+        """
+        if self.threads is not None and torch.get_num_threads() != self.threads:
+            torch.set_num_threads(self.threads)
+        image = getattr(observation, "image", observation)
+        if image is None:
+            raise ValueError("the observation has no image: run the harness with render=True")
+        wrist = None
+        if self.checkpoint.config.wrist:
+            wrist_image = getattr(observation, "wrist_image", None)
+            if wrist_image is None:
+                raise ValueError(
+                    "the observation has no wrist image, which this model needs (EnvConfig(wrist=True))"
+                )
+            wrist = self._image(wrist_image)
+        instr = torch.tensor([self.tokenizer.text_ids(instruction) or [0]])
+        ids = greedy_decode(self.net, self.grammar, self._image(image), instr, wrist)
+        text = self.tokenizer.decode(ids)
+        plan = parse_plan(text, strict=True, action_decoder=self.decoder)
+        actions = np.asarray(plan.actions if plan.actions else np.zeros((0, 7)), dtype=np.float64)
+        return SPROutput(text, plan, actions, tuple(ids))

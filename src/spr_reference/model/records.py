@@ -1,0 +1,62 @@
+"""Adapter from the curation records (:mod:`spr_reference.curation.records`) to training samples.
+
+The curated target text writes the action chunk as numbers; the model writes it as ``<ACT_k>``
+bins of the dataset's own q01/q99 statistics, so the adapter takes the continuous chunk from the
+structured labels (``Record.actions``, or ``plan.actions`` in older folders) and keeps the rest
+of the plan as the target.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from progress_monitor import Plan
+from spr_reference.model.data import Sample
+from spr_reference.model.errors import ModelError
+
+__all__ = ["load_samples", "samples_from_records"]
+
+
+def samples_from_records(path: str | Path) -> Iterator[Sample]:
+    """The samples of a curated records folder (``spr curate`` output), in record order.
+
+    Raises:
+        ModelError: the folder is not a records folder, or a record has no image or no actions.
+    """
+    try:
+        from spr_reference.curation.errors import CurationError
+        from spr_reference.curation.records import RecordDataset
+    except ImportError as err:  # pragma: no cover - the curation package ships with this one
+        raise ModelError(f"the curation package is needed to read records: {err}") from None
+    try:
+        dataset = RecordDataset(path)
+    except (CurationError, OSError) as err:
+        raise ModelError(f"cannot read records from {str(path)!r}: {err}") from None
+    for i in range(len(dataset)):
+        rec = dataset[i]
+        where = f"record {i} (demo {rec.demo}, frame {rec.frame}) of {path}"
+        if rec.image is None:
+            raise ModelError(f"{where} has no image: curate demonstrations recorded with frames")
+        actions = getattr(rec, "actions", None)  # the labels' chunk (always written since format 1.x)
+        if actions is None:
+            actions = rec.plan.actions
+        if actions is None:
+            raise ModelError(f"{where} has no actions: curate without --no-text-actions")
+        plan = Plan(count=rec.plan.count, subtasks=rec.plan.subtasks, trajectory=rec.plan.trajectory,
+                    depth=rec.plan.depth)  # fmt: skip
+        yield Sample(
+            image=np.asarray(rec.image, dtype=np.uint8),
+            instruction=rec.instruction,
+            plan=plan,
+            actions=np.asarray(actions, dtype=np.float64),
+            rewind=rec.kind == "rewind",
+            meta={"demo": rec.demo, "frame": rec.frame, "kind": rec.kind},
+        )
+
+
+def load_samples(path: str | Path) -> list[Sample]:
+    """All samples of a records folder (the default :class:`~spr_reference.model.data.SampleSource`)."""
+    return list(samples_from_records(path))

@@ -1,0 +1,87 @@
+"""The policy: text, plan and continuous actions, in the shape the harness runner reads; the CLI."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from progress_monitor import ProgressMonitor, parse_plan
+from spr_reference.model.cli import add_train_parser, run_train
+from spr_reference.model.data import Sample
+from spr_reference.model.errors import CheckpointError
+from spr_reference.model.policy import SPRPolicy
+from spr_reference.model.tokenizer import token_to_bin
+
+from ._helpers import TINY
+
+
+def test_policy_returns_text_plan_and_unnormalised_actions(trained: Path, samples: list[Sample]) -> None:
+    policy = SPRPolicy.from_checkpoint(trained, threads=1)
+    obs = SimpleNamespace(image=samples[0].image, wrist_image=None)
+    out = policy(obs, samples[0].instruction)
+    assert out.actions.shape == (TINY.answer.chunk, 7)
+    assert out.answer is out.plan
+    from progress_monitor import ActionDecoder
+
+    stats = policy.checkpoint.stats
+    decoder = ActionDecoder(token_to_bin=token_to_bin, q01=stats.q01, q99=stats.q99, mask=stats.mask)
+    assert parse_plan(out.text, action_decoder=decoder) == out.plan
+    low, high = np.array(stats.q01), np.array(stats.q99)
+    assert np.all(out.actions[:, :6] >= low[:6] - 1e-9) and np.all(out.actions[:, :6] <= high[:6] + 1e-9)
+    assert np.all(np.abs(out.actions[:, 6]) < 1.0)  # the gripper stays normalised
+    monitor = ProgressMonitor()
+    monitor.reset(samples[0].instruction)
+    assert monitor.step(out.answer) is not None
+    # Same input, same answer; a bare image works too.
+    assert policy(samples[0].image, samples[0].instruction).ids == out.ids
+
+
+def test_policy_fits_the_harness_runner_split(trained: Path, samples: list[Sample]) -> None:
+    runner = pytest.importorskip("spr_reference.sim.runner")
+    out = SPRPolicy.from_checkpoint(trained, threads=1)(samples[1].image, "return to initial position")
+    answer, chunk = runner._split(out)
+    assert chunk.shape == (TINY.answer.chunk, 7) and answer is out.plan
+
+
+def test_observation_without_image_is_refused(trained: Path) -> None:
+    with pytest.raises(ValueError, match="the observation has no image"):
+        SPRPolicy.from_checkpoint(trained, threads=1)(SimpleNamespace(image=None), "lift")
+
+
+def test_from_checkpoint_names_the_bad_file(tmp_path: Path) -> None:
+    with pytest.raises(CheckpointError, match=r"nope\.safetensors"):
+        SPRPolicy.from_checkpoint(tmp_path / "nope.safetensors")
+
+
+def test_spr_train_command(tmp_path: Path, records_dir: Path) -> None:
+    parser = argparse.ArgumentParser()
+    add_train_parser(parser.add_subparsers(dest="command"))
+    config = tmp_path / "cfg.json"
+    config.write_text(json.dumps({"model": TINY.model_dump(mode="json"), "steps": 2, "batch_size": 8,
+                                  "threads": 1, "val_every": 1, "checkpoint_every": 1}))  # fmt: skip
+    args = parser.parse_args(["train", "--data", str(records_dir), "--config", str(config),
+                              "--out", str(tmp_path / "run"), "--quiet"])  # fmt: skip
+    assert args.handler(args) == 0
+    assert (tmp_path / "run" / "model.safetensors").is_file()
+    assert len((tmp_path / "run" / "metrics.jsonl").read_text().splitlines()) == 2
+    bad = parser.parse_args(["train", "--data", str(tmp_path / "missing"), "--out", str(tmp_path / "x")])
+    assert run_train(bad) == 1
+
+
+def test_the_shipped_lift_checkpoint_loads_and_answers() -> None:
+    from spr_reference.model.policy import pretrained_path
+
+    if not pretrained_path("lift").is_file():
+        pytest.skip("no shipped checkpoint in this checkout")
+    policy = SPRPolicy.pretrained("lift", threads=1)
+    image = np.full((128, 128, 3), 120, dtype=np.uint8)
+    out = policy(image, "pick up the red cube")
+    assert out.plan.count is not None and out.actions.shape == (8, 7)
+    with pytest.raises(KeyError, match=re.escape("shipped: ['lift']")):
+        SPRPolicy.pretrained("stack")

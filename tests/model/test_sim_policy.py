@@ -1,0 +1,34 @@
+"""The trained policy drives the harness runner (needs the simulation extra)."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.sim
+
+if importlib.util.find_spec("robosuite") is None or importlib.util.find_spec("libero") is None:
+    pytest.skip(
+        "the simulation extra is not installed (pip install progress-monitor[sim])", allow_module_level=True
+    )
+
+
+def test_policy_runs_closed_loop_in_lift(trained: Path) -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from progress_monitor import ProgressMonitor
+    from spr_reference.model.policy import SPRPolicy
+    from spr_reference.sim.env import EnvConfig, make_env
+    from spr_reference.sim.runner import run_episode
+
+    env = make_env("lift", EnvConfig(image_size=96))
+    try:
+        result = run_episode(
+            env, SPRPolicy.from_checkpoint(trained, threads=1), ProgressMonitor(), max_steps=12
+        )
+    finally:
+        env.close()
+    assert result.steps == 12
+    assert result.queries and all(q.plan is not None and q.parse_error is None for q in result.queries)
