@@ -1,0 +1,7 @@
+"""The reference See-Plan-Rewind system built on :mod:`progress_monitor`.
+
+Subpackages load lazily; ``spr_reference.sim`` needs the ``sim`` extra
+(``pip install progress-monitor[sim]``).
+"""
+
+__all__: list[str] = []

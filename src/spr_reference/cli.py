@@ -1,0 +1,120 @@
+"""The ``spr`` command line: ``spr collect`` records scripted-expert demonstrations.
+
+Example::
+
+    spr collect --task libero_object/0 --episodes 50 --out demos.hdf5 --image-size 128
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+__all__ = ["main"]
+
+_log = logging.getLogger("spr")
+
+
+def _collect(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from spr_reference.sim.env import EnvConfig, make_env
+    from spr_reference.sim.expert import ExpertConfig, ScriptedExpert
+    from spr_reference.sim.recording import DemoRecorder, DemoWriter
+    from spr_reference.sim.runner import run_episode
+
+    config = EnvConfig(image_size=args.image_size or 128)
+    env = make_env(args.task, config)
+    expert = ScriptedExpert(env, ExpertConfig(chunk_size=args.chunk))
+    recorder = DemoRecorder(image_size=args.image_size)
+    n_states = env.num_init_states
+    kept = failed = 0
+    settings = {**env.settings(), "expert": expert.config.model_dump(), "max_steps": args.max_steps}
+    with DemoWriter(args.out, task=env.task.name, instruction=env.instruction, env_args=settings) as writer:
+        bar = tqdm(range(args.episodes), desc=f"collect {env.task.name}", unit="ep", disable=args.quiet)
+        for episode in bar:
+            state = (args.start_state + episode) % n_states
+            result = run_episode(
+                env, expert, init_state=state, render=False, max_steps=args.max_steps, hooks=[recorder]
+            )
+            states, actions, obs = recorder.arrays()
+            if result.success:
+                kept += 1
+                writer.add(states, actions, obs, success=True, init_state=state, instruction=env.instruction)
+            else:
+                failed += 1
+                if args.keep_failed:
+                    writer.add(
+                        states,
+                        actions,
+                        obs,
+                        success=False,
+                        init_state=state,
+                        instruction=env.instruction,
+                        group="failed",
+                    )
+            bar.set_postfix(success=kept, failed=failed)
+    env.close()
+    _log.info(
+        "wrote %d successful demos (%d failed, %s) to %s",
+        kept,
+        failed,
+        "kept under /failed" if args.keep_failed else "dropped",
+        args.out,
+    )
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="spr", description="See-Plan-Rewind reference tools.")
+    commands = parser.add_subparsers(dest="command", required=True)
+    collect = commands.add_parser("collect", help="record scripted-expert demonstrations to HDF5")
+    collect.add_argument("--task", required=True, help="e.g. lift, stack, libero_object/0")
+    collect.add_argument("--episodes", type=int, default=50, help="episodes to run (default 50)")
+    collect.add_argument("--out", type=Path, required=True, help="output .hdf5 file (written atomically)")
+    collect.add_argument(
+        "--image-size", type=int, default=0, help="record policy images of this size (0: none)"
+    )
+    collect.add_argument("--keep-failed", action="store_true", help="keep failed episodes under /failed")
+    collect.add_argument("--max-steps", type=int, default=None, help="step limit (default: the task's)")
+    collect.add_argument("--start-state", type=int, default=0, help="first initial-state index")
+    collect.add_argument("--chunk", type=int, default=1, help="expert actions per query (default 1)")
+    collect.add_argument("--quiet", action="store_true", help="no progress bar")
+    collect.set_defaults(handler=_collect)
+    from spr_reference.curation.cli import add_curate_parser  # spr curate (numpy-only import)
+
+    add_curate_parser(commands)
+    from spr_reference.model.cli import add_train_parser  # spr train (torch loads only when it runs)
+
+    add_train_parser(commands)
+    from spr_reference.eval.cli import add_eval_parser  # spr eval (the sim loads only when it runs)
+
+    add_eval_parser(commands)
+    from spr_reference.demo import add_demo_parser  # spr demo
+
+    add_demo_parser(commands)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``spr`` console script."""
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+    _log.setLevel(logging.INFO)
+    if getattr(args, "episodes", 1) < 1:
+        _log.error("--episodes must be >= 1, actual value: %s", args.episodes)
+        return 2
+    from spr_reference.sim.tasks import UnknownTaskError
+
+    try:
+        return int(args.handler(args))
+    except UnknownTaskError as err:
+        _log.error("%s", err)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,77 @@
+"""The simulation harness: LIBERO and robosuite tasks, camera projection, the scripted SPR
+expert, perturbations, faults, recording and the closed-loop runner.
+
+Names load lazily, so ``import spr_reference.sim`` is cheap and robosuite is imported (with
+``MUJOCO_GL=egl`` unless set) only when an environment is built. Needs the ``sim`` extra:
+``pip install progress-monitor[sim]``.
+
+Example:
+    >>> from spr_reference.sim import make_env, ScriptedExpert, run_episode  # doctest: +SKIP
+    >>> env = make_env("libero_object/0")  # doctest: +SKIP
+    >>> run_episode(env, ScriptedExpert(env), render=False).success  # doctest: +SKIP
+    True
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "BlockArm": "faults",
+    "CameraModel": "camera",
+    "CameraPose": "perturbations",
+    "Demo": "recording",
+    "DemoFile": "recording",
+    "DemoFileError": "recording",
+    "DemoRecorder": "recording",
+    "DemoWriter": "recording",
+    "DropObject": "faults",
+    "EXPERT_TASKS": "tasks",
+    "EnvConfig": "observation",
+    "EpisodeResult": "runner",
+    "ExpertConfig": "expert",
+    "FaultSpecAdapter": "faults",
+    "GRID_SIZE": "camera",
+    "IMAGE_ORIENTATION": "camera",
+    "ImageBlur": "perturbations",
+    "ImageNoise": "perturbations",
+    "KnockObject": "faults",
+    "Lighting": "perturbations",
+    "ObjectLayout": "perturbations",
+    "Observation": "observation",
+    "Paraphrase": "perturbations",
+    "PerturbationSet": "perturbations",
+    "PolicyOutput": "expert",
+    "ProjectedPoint": "camera",
+    "PushArm": "faults",
+    "QueryRecord": "runner",
+    "REWIND_INSTRUCTION": "expert",
+    "RobotInitJoints": "perturbations",
+    "ScriptedExpert": "expert",
+    "SimEnv": "env",
+    "SurfaceColor": "perturbations",
+    "TaskSpec": "tasks",
+    "Trigger": "faults",
+    "UnknownTaskError": "tasks",
+    "get_task": "tasks",
+    "make_env": "env",
+    "read_demos": "recording",
+    "run_episode": "runner",
+    "to_policy_image": "camera",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'spr_reference.sim' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"spr_reference.sim.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

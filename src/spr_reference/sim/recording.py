@@ -1,0 +1,401 @@
+"""Demonstration recording to robomimic-style HDF5, and a reader that validates what it reads.
+
+Layout (``FORMAT = "spr-demos"``, ``FORMAT_VERSION = 1``)::
+
+    /data                      attrs: format, format_version, total, task, instruction,
+                                      env_args (JSON: task and env settings), image_orientation
+    /data/demo_<i>             attrs: num_samples, success, init_state, instruction
+        states      (N, S)  float64   flattened MuJoCo state before each action
+        actions     (N, 7)  float64   executed actions
+        dones       (N,)    uint8     1 at the last step of a successful demo
+        obs/eef_pos        (N, 3)  float64   grip-site position
+        obs/eef_quat       (N, 4)  float64
+        obs/gripper_qpos   (N, 2)  float64   finger joints (the gripper state)
+        obs/joint_pos      (N, 7)  float64
+        obs/grip_pixel     (N, 2)  int16     grip site on the 256 grid (x, y); -1 when off-screen
+        obs/agentview_image (N, H, W, 3) uint8   only when images were recorded
+    /failed/demo_<i>           the same, for kept failures (``keep_failed``)
+
+Files are written to a temporary name in the same folder and moved into place at the end, so a
+crash never leaves a half-written file under the final name.
+
+Example:
+    >>> demos = read_demos("demos.hdf5")  # doctest: +SKIP
+    >>> demos.demos[0].actions.shape  # doctest: +SKIP
+    (120, 7)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import TYPE_CHECKING, Any, Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from spr_reference.sim.camera import IMAGE_ORIENTATION
+
+if TYPE_CHECKING:
+    from spr_reference.sim.env import Observation, SimEnv
+
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "Demo",
+    "DemoFile",
+    "DemoFileError",
+    "DemoRecorder",
+    "DemoWriter",
+    "read_demos",
+]
+
+FORMAT: Final = "spr-demos"
+FORMAT_VERSION: Final = 1
+_OBS_WIDTHS: Final = {"eef_pos": 3, "eef_quat": 4, "gripper_qpos": 2, "joint_pos": 7, "grip_pixel": 2}
+IMAGE_KEY: Final = "agentview_image"
+
+
+def _h5py() -> Any:
+    try:
+        import h5py
+    except ImportError:
+        raise ImportError("recording demos needs h5py: pip install progress-monitor[sim]") from None
+    return h5py
+
+
+class DemoFileError(ValueError):
+    """A demonstration file is missing, truncated or not in the expected layout.
+
+    Attributes:
+        path: the file.
+        where: the HDF5 path of the problem (``"/data/demo_3/actions"``), or ``"/"``.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], where: str, detail: str) -> None:
+        self.path = str(path)
+        self.where = where
+        self.detail = detail
+        super().__init__(f"{self.path}: {where}: {detail}")
+
+
+@dataclass(frozen=True, slots=True)
+class Demo:
+    """One recorded demonstration (arrays as stored; see the module docstring)."""
+
+    name: str
+    states: NDArray[np.float64]
+    actions: NDArray[np.float64]
+    dones: NDArray[np.uint8]
+    obs: dict[str, NDArray[Any]]
+    success: bool
+    init_state: int
+    instruction: str
+
+    @property
+    def num_samples(self) -> int:
+        """Number of steps (actions)."""
+        return int(self.actions.shape[0])
+
+
+@dataclass(frozen=True, slots=True)
+class DemoFile:
+    """A validated demonstration file."""
+
+    path: str
+    task: str
+    instruction: str
+    env_args: dict[str, Any]
+    demos: tuple[Demo, ...]
+    failed: tuple[Demo, ...] = ()
+
+    def __len__(self) -> int:
+        return len(self.demos)
+
+
+@dataclass
+class DemoRecorder:
+    """A runner hook collecting one episode: pass it in ``run_episode(..., hooks=[recorder])``.
+
+    Args:
+        image_size: also record the policy image at this size each step (0: no images).
+    """
+
+    image_size: int = 0
+    states: list[NDArray[np.float64]] = field(default_factory=list)
+    actions: list[NDArray[np.float64]] = field(default_factory=list)
+    obs: dict[str, list[NDArray[Any]]] = field(default_factory=dict)
+
+    def __call__(self, env: SimEnv, observation: Observation, action: NDArray[np.float64] | None) -> None:
+        if action is None:
+            self.states.clear()
+            self.actions.clear()
+            self.obs = {key: [] for key in (*_OBS_WIDTHS, IMAGE_KEY)}
+        else:
+            self.actions.append(np.asarray(action, dtype=np.float64))
+        # Store the state/observation *before* the next action; the runner calls after the reset
+        # and after each step, so the last entry is trimmed when the demo is finished.
+        self.states.append(env.get_state())
+        grid = observation.grip_pixel.grid
+        values = {
+            "eef_pos": observation.eef_pos,
+            "eef_quat": observation.eef_quat,
+            "gripper_qpos": observation.gripper_qpos,
+            "joint_pos": observation.joint_pos,
+            "grip_pixel": np.array([-1, -1] if grid is None else [grid.x, grid.y], dtype=np.int16),
+        }
+        for key, value in values.items():
+            self.obs[key].append(np.asarray(value))
+        if self.image_size:
+            self.obs[IMAGE_KEY].append(env.render(size=self.image_size))
+
+    def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[str, NDArray[Any]]]:
+        """``states``, ``actions`` and ``obs`` arrays aligned on the N executed actions."""
+        n = len(self.actions)
+        states = np.stack(self.states[:n]) if n else np.zeros((0, 0))
+        actions = np.stack(self.actions) if n else np.zeros((0, 7))
+        obs = {key: np.stack(vals[:n]) for key, vals in self.obs.items() if vals and n}
+        return states, actions, obs
+
+
+class DemoWriter:
+    """Write demonstrations to ``path`` atomically (temporary file, then ``os.replace``).
+
+    Use as a context manager; on an exception the temporary file is removed and ``path`` is left
+    untouched.
+
+    Args:
+        path: destination file.
+        task: task name.
+        instruction: the task instruction.
+        env_args: task and env settings (``SimEnv.settings()``).
+    """
+
+    def __init__(
+        self, path: str | os.PathLike[str], *, task: str, instruction: str, env_args: dict[str, Any]
+    ) -> None:
+        self.path = Path(path)
+        self._tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        self._task = task
+        self._instruction = instruction
+        self._env_args = env_args
+        self._file: Any = None
+        self._counts = {"data": 0, "failed": 0}
+
+    def __enter__(self) -> DemoWriter:
+        h5py = _h5py()
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = h5py.File(self._tmp, "w")
+        data = self._file.create_group("data")
+        data.attrs.update(
+            {
+                "format": FORMAT,
+                "format_version": FORMAT_VERSION,
+                "task": self._task,
+                "instruction": self._instruction,
+                "env_args": json.dumps(self._env_args, sort_keys=True),
+                "image_orientation": IMAGE_ORIENTATION,
+                "total": 0,
+            }
+        )
+        return self
+
+    @property
+    def num_demos(self) -> int:
+        """Successful (or kept) demos written to ``/data`` so far."""
+        return self._counts["data"]
+
+    def add(
+        self,
+        states: NDArray[np.float64],
+        actions: NDArray[np.float64],
+        obs: dict[str, NDArray[Any]],
+        *,
+        success: bool,
+        init_state: int,
+        instruction: str,
+        group: str = "data",
+    ) -> str:
+        """Append one demo to ``group`` (``"data"`` or ``"failed"``); returns its HDF5 path."""
+        if self._file is None:
+            raise RuntimeError("DemoWriter.add() called outside its 'with' block")
+        if group not in self._counts:
+            raise ValueError(f"group must be 'data' or 'failed', actual value: {group!r}")
+        parent = self._file.require_group(group)
+        name = f"demo_{self._counts[group]}"
+        self._counts[group] += 1
+        demo = parent.create_group(name)
+        n = int(actions.shape[0])
+        demo.attrs.update(
+            {
+                "num_samples": n,
+                "success": bool(success),
+                "init_state": int(init_state),
+                "instruction": instruction,
+            }
+        )
+        demo.create_dataset("states", data=np.asarray(states, dtype=np.float64), compression="gzip")
+        demo.create_dataset("actions", data=np.asarray(actions, dtype=np.float64))
+        dones = np.zeros(n, dtype=np.uint8)
+        if success and n:
+            dones[-1] = 1
+        demo.create_dataset("dones", data=dones)
+        group_obs = demo.create_group("obs")
+        for key, value in obs.items():
+            options = (
+                {"compression": "gzip", "chunks": (1, *value.shape[1:])} if key == IMAGE_KEY and n else {}
+            )
+            group_obs.create_dataset(key, data=value, **options)
+        if group == "data":
+            self._file["data"].attrs["total"] = self._counts["data"]
+        return f"/{group}/{name}"
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        file, self._file = self._file, None
+        if file is not None:
+            file.close()
+        if exc_type is None:
+            os.replace(self._tmp, self.path)
+        elif self._tmp.exists():
+            self._tmp.unlink()
+
+
+def _check(cond: bool, path: str | os.PathLike[str], where: str, detail: str) -> None:
+    if not cond:
+        raise DemoFileError(path, where, detail)
+
+
+def _read_demo(path: str | os.PathLike[str], where: str, group: Any) -> Demo:
+    for key in ("states", "actions", "dones", "obs"):
+        _check(key in group, path, where, f"missing {key!r}")
+    attrs = group.attrs
+    for key in ("num_samples", "success", "init_state", "instruction"):
+        _check(key in attrs, path, where, f"missing attribute {key!r}")
+    n = int(attrs["num_samples"])
+    actions = np.asarray(group["actions"][()])
+    _check(
+        actions.ndim == 2 and actions.shape[1] == 7,
+        path,
+        f"{where}/actions",
+        f"must have shape (N, 7), actual shape: {actions.shape}",
+    )
+    _check(
+        actions.shape[0] == n, path, f"{where}/actions", f"has {actions.shape[0]} rows but num_samples is {n}"
+    )
+    _check(bool(np.all(np.isfinite(actions))), path, f"{where}/actions", "contains NaN or infinite values")
+    states = np.asarray(group["states"][()])
+    _check(
+        states.ndim == 2 and states.shape[0] == n,
+        path,
+        f"{where}/states",
+        f"must have {n} rows, actual shape: {states.shape}",
+    )
+    dones = np.asarray(group["dones"][()])
+    _check(
+        dones.shape == (n,), path, f"{where}/dones", f"must have shape ({n},), actual shape: {dones.shape}"
+    )
+    obs: dict[str, NDArray[Any]] = {}
+    for key, width in _OBS_WIDTHS.items():
+        _check(key in group["obs"], path, f"{where}/obs", f"missing {key!r}")
+        value = np.asarray(group["obs"][key][()])
+        _check(
+            value.shape == (n, width),
+            path,
+            f"{where}/obs/{key}",
+            f"must have shape ({n}, {width}), actual shape: {value.shape}",
+        )
+        obs[key] = value
+    if IMAGE_KEY in group["obs"]:
+        images = group["obs"][IMAGE_KEY]
+        _check(
+            images.ndim == 4 and images.shape[0] == n and images.shape[3] == 3 and images.dtype == np.uint8,
+            path,
+            f"{where}/obs/{IMAGE_KEY}",
+            f"must be uint8 (N, H, W, 3), actual: {images.shape} {images.dtype}",
+        )
+        obs[IMAGE_KEY] = np.asarray(images[()])
+    return Demo(
+        name=where.rsplit("/", 1)[-1],
+        states=states,
+        actions=actions,
+        dones=dones,
+        obs=obs,
+        success=bool(attrs["success"]),
+        init_state=int(attrs["init_state"]),
+        instruction=str(attrs["instruction"]),
+    )
+
+
+def read_demos(path: str | os.PathLike[str]) -> DemoFile:
+    """Read and validate a demonstration file.
+
+    Raises:
+        DemoFileError: the file is missing, unreadable (e.g. truncated), of another format, or
+            inconsistent; the message names the file and the HDF5 path of the problem.
+    """
+    h5py = _h5py()
+    if not Path(path).is_file():
+        raise DemoFileError(path, "/", "no such file")
+    try:
+        handle = h5py.File(path, "r")
+    except OSError as err:
+        raise DemoFileError(path, "/", f"not a readable HDF5 file ({err})") from None
+    with handle:
+        _check("data" in handle, path, "/", "missing group '/data' (not an spr-demos file)")
+        attrs = handle["data"].attrs
+        _check(
+            attrs.get("format") == FORMAT,
+            path,
+            "/data",
+            f"format must be {FORMAT!r}, actual value: {attrs.get('format')!r}",
+        )
+        version = int(attrs.get("format_version", -1))
+        _check(
+            version == FORMAT_VERSION,
+            path,
+            "/data",
+            f"format_version must be {FORMAT_VERSION}, actual value: {version}",
+        )
+        try:
+            env_args = json.loads(str(attrs.get("env_args", "{}")))
+        except json.JSONDecodeError as err:
+            raise DemoFileError(path, "/data", f"env_args is not valid JSON ({err})") from None
+        groups = {}
+        for top in ("data", "failed"):
+            if top not in handle:
+                groups[top] = ()
+                continue
+            names = sorted(
+                handle[top], key=lambda s: int(s.split("_")[-1]) if s.split("_")[-1].isdigit() else -1
+            )
+            for name in names:
+                _check(
+                    name.startswith("demo_") and name[5:].isdigit(),
+                    path,
+                    f"/{top}/{name}",
+                    "unexpected member (only demo_<i> groups are allowed)",
+                )
+            try:
+                groups[top] = tuple(_read_demo(path, f"/{top}/{name}", handle[top][name]) for name in names)
+            except (OSError, KeyError) as err:
+                raise DemoFileError(path, f"/{top}", f"unreadable member ({err})") from None
+        total = int(attrs.get("total", -1))
+        _check(
+            total == len(groups["data"]),
+            path,
+            "/data",
+            f"attribute total is {total} but the file holds {len(groups['data'])} demos",
+        )
+        return DemoFile(
+            path=str(path),
+            task=str(attrs.get("task", "")),
+            instruction=str(attrs.get("instruction", "")),
+            env_args=env_args,
+            demos=groups["data"],
+            failed=groups["failed"],
+        )

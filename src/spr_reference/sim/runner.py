@@ -1,0 +1,280 @@
+"""The closed-loop runner: policy -> answer + action chunk -> monitor -> instruction -> policy.
+
+``run_episode`` executes each chunk, hands every answer to the monitor, passes the monitor's
+instruction to the next query and drops the queued actions when a rewind starts (the chunk the
+triggering answer came with is never executed; the next query is made at once under the rewind
+instruction). The last chunk of a rewind is executed; the task instruction returns at the query
+after it. Images are rendered only on query steps.
+
+The ``monitor`` is duck-typed: ``reset(instruction)`` and ``step(answer) -> decision`` where the
+decision has ``instruction``, ``rewinding``, ``anomaly`` and ``drop_queued_actions``
+(:class:`progress_monitor.ProgressMonitor` fits).
+
+Example:
+    >>> env = make_env("lift")  # doctest: +SKIP
+    >>> result = run_episode(env, ScriptedExpert(env), max_steps=150)  # doctest: +SKIP
+    >>> result.success  # doctest: +SKIP
+    True
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from progress_monitor import Plan, Point
+
+if TYPE_CHECKING:
+    from spr_reference.sim.env import Observation, SimEnv
+    from spr_reference.sim.faults import FaultSpec
+
+__all__ = ["EpisodeResult", "Monitor", "Policy", "QueryRecord", "StepHook", "run_episode"]
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """Any callable from (observation, instruction) to an answer and an action chunk.
+
+    It may return a :class:`~spr_reference.sim.expert.PolicyOutput` or an ``(answer, actions)``
+    pair, where ``answer`` is text or a :class:`Plan` and ``actions`` has shape ``(k, 7)``.
+    A ``reset()`` method, if present, is called at the start of each episode.
+    """
+
+    def __call__(self, observation: Observation, instruction: str) -> Any: ...
+
+
+@runtime_checkable
+class Monitor(Protocol):
+    """The monitor interface the runner uses (``progress_monitor.ProgressMonitor`` fits)."""
+
+    def reset(self, instruction: str) -> None: ...
+
+    def step(self, answer: Any) -> Any: ...
+
+
+class StepHook(Protocol):
+    """Called by the runner after the reset (``step`` is ``None``) and after every control step."""
+
+    def __call__(self, env: SimEnv, observation: Observation, action: NDArray[np.float64] | None) -> None: ...
+
+
+@dataclass(frozen=True, slots=True)
+class QueryRecord:
+    """One model query of an episode.
+
+    Attributes:
+        step: control step at which the query was made.
+        instruction: the instruction the policy was given.
+        answer: the raw answer (text or plan).
+        plan: the parsed plan (``None`` when the text could not be parsed).
+        parse_error: why the text could not be parsed, else ``None``.
+        decision: the monitor's decision, or ``None`` without a monitor.
+        true_grip_pixel: the grip site on the 256 grid at the query (``None`` when off-screen).
+        executed: how many actions of this query's chunk were executed.
+        dropped: how many were dropped (a rewind started, or the episode ended).
+    """
+
+    step: int
+    instruction: str
+    answer: Plan | str
+    plan: Plan | None
+    parse_error: str | None
+    decision: Any
+    true_grip_pixel: Point | None
+    executed: int = 0
+    dropped: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeResult:
+    """The outcome of :func:`run_episode`.
+
+    Attributes:
+        success: the benchmark's success check passed.
+        steps: control steps executed.
+        success_step: the first step at which the check passed (``None`` if never).
+        queries: the per-query log.
+        rewinds: how many rewinds started.
+        anomalies: ``(query index, step, anomaly)`` for each query whose decision had one.
+        faults: names of the faults that fired, with their step.
+        wall_time: seconds spent in the episode; ``policy_time``: of those, inside the policy.
+    """
+
+    success: bool
+    steps: int
+    success_step: int | None
+    queries: tuple[QueryRecord, ...]
+    rewinds: int
+    anomalies: tuple[tuple[int, int, Any], ...]
+    faults: tuple[tuple[str, int], ...] = ()
+    wall_time: float = 0.0
+    policy_time: float = 0.0
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+def _split(output: Any) -> tuple[Plan | str, NDArray[np.float64]]:
+    if hasattr(output, "answer") and hasattr(output, "actions"):
+        answer, actions = output.answer, output.actions
+    elif isinstance(output, tuple) and len(output) == 2:
+        answer, actions = output
+    else:
+        raise TypeError(
+            f"a policy must return PolicyOutput or (answer, actions), actual value: {type(output).__name__}"
+        )
+    if not isinstance(answer, (str, Plan)):
+        raise TypeError(f"a policy answer must be str or Plan, actual type: {type(answer).__name__}")
+    chunk = np.asarray(actions, dtype=np.float64)
+    if chunk.ndim == 1:
+        chunk = chunk[None]
+    if chunk.ndim != 2 or chunk.shape[1] != 7:
+        raise ValueError(f"a policy action chunk must have shape (k, 7), actual shape: {chunk.shape}")
+    return answer, chunk
+
+
+def _read(answer: Plan | str) -> tuple[Plan | None, str | None]:
+    if isinstance(answer, Plan):
+        return answer, None
+    from progress_monitor import PlanError, parse_plan
+
+    try:
+        return parse_plan(answer), None
+    except PlanError as err:
+        return None, str(err)
+
+
+def run_episode(
+    env: SimEnv,
+    policy: Policy | Callable[[Observation, str], Any],
+    monitor: Monitor | None = None,
+    *,
+    max_steps: int | None = None,
+    init_state: int | NDArray[np.float64] | None = 0,
+    reset: bool = True,
+    render: bool = True,
+    instruction: str | None = None,
+    execute: int | None = None,
+    faults: Sequence[FaultSpec] = (),
+    seed: int = 0,
+    stop_on_success: bool = True,
+    hooks: Sequence[StepHook] = (),
+) -> EpisodeResult:
+    """Run one closed-loop episode.
+
+    Args:
+        env: the harness environment.
+        policy: ``policy(observation, instruction)`` -> answer (text or plan) and action chunk.
+        monitor: optional progress monitor (see the module docstring).
+        max_steps: control-step limit (default: the task's usual limit).
+        init_state: the initial state index (or a flat state) used when ``reset``.
+        reset: reset ``env`` (and the policy's ``reset()``) first; ``False`` continues as is.
+        render: render the policy image on query steps (``False`` for privileged experts).
+        instruction: the task instruction (default: ``env.instruction``).
+        execute: how many actions of each chunk to execute before the next query (default: all).
+        faults: faults to inject (see :mod:`spr_reference.sim.faults`).
+        seed: seeds the faults' random generator.
+        stop_on_success: end the episode as soon as the success check passes.
+        hooks: called after the reset and after each step (recording).
+    """
+    from spr_reference.sim.faults import FaultSet
+
+    limit = env.task.max_steps if max_steps is None else max_steps
+    if limit < 0:
+        raise ValueError(f"max_steps must be >= 0, actual value: {limit}")
+    if execute is not None and execute < 1:
+        raise ValueError(f"execute must be >= 1, actual value: {execute}")
+    start = time.perf_counter()
+    if reset:
+        obs = env.reset(init_state, render=render)
+        if hasattr(policy, "reset"):
+            policy.reset()
+    else:
+        obs = env.observe(render=render)
+    task_instruction = env.instruction if instruction is None else instruction
+    current = task_instruction
+    if monitor is not None:
+        monitor.reset(task_instruction)
+    active = FaultSet(faults, env, seed)
+    for hook in hooks:
+        hook(env, obs, None)
+    queries: list[QueryRecord] = []
+    anomalies: list[tuple[int, int, Any]] = []
+    queue: deque[NDArray[np.float64]] = deque()
+    rewinds = 0
+    policy_time = 0.0
+    success_step: int | None = None
+    last_dropped = False
+    was_rewinding = False
+    while env.step_count < limit:
+        if not queue:
+            if obs.image is None and render:
+                obs = env.observe(render=True)
+            t0 = time.perf_counter()
+            answer, chunk = _split(policy(obs, current))
+            policy_time += time.perf_counter() - t0
+            plan, error = _read(answer)
+            decision = monitor.step(answer) if monitor is not None else None
+            record = QueryRecord(obs.step, current, answer, plan, error, decision, obs.grip_pixel.grid)
+            if execute is not None:
+                chunk = chunk[:execute]
+            if decision is not None:
+                if getattr(decision, "anomaly", None) is not None:
+                    anomalies.append((len(queries), obs.step, decision.anomaly))
+                starts = bool(decision.rewinding) and not was_rewinding
+                was_rewinding = bool(decision.rewinding)
+                rewinds += starts
+                drop = starts and bool(decision.drop_queued_actions)
+                current = decision.instruction
+                recovery = getattr(decision, "recovery_actions", None)
+                if recovery is not None:
+                    chunk = np.asarray(recovery, dtype=np.float64).reshape(-1, 7)
+                elif drop and not last_dropped:
+                    queries.append(_with(record, 0, len(chunk)))
+                    last_dropped = True
+                    continue
+            last_dropped = False
+            queue.extend(chunk)
+            queries.append(_with(record, len(chunk), 0))
+        action = active.filter_action(queue.popleft(), env.step_count)
+        obs = env.step(action, render=render and not queue)
+        if active.after_step(env.step_count):
+            obs = env.observe(render=render and not queue)
+        for hook in hooks:
+            hook(env, obs, action)
+        if success_step is None and env.check_success():
+            success_step = env.step_count
+            if stop_on_success:
+                break
+    if queue and queries:
+        last = queries[-1]
+        queries[-1] = _with(last, last.executed - len(queue), last.dropped + len(queue))
+    return EpisodeResult(
+        success=success_step is not None,
+        steps=env.step_count,
+        success_step=success_step,
+        queries=tuple(queries),
+        rewinds=rewinds,
+        anomalies=tuple(anomalies),
+        faults=active.fired,
+        wall_time=time.perf_counter() - start,
+        policy_time=policy_time,
+    )
+
+
+def _with(record: QueryRecord, executed: int, dropped: int) -> QueryRecord:
+    return QueryRecord(
+        record.step,
+        record.instruction,
+        record.answer,
+        record.plan,
+        record.parse_error,
+        record.decision,
+        record.true_grip_pixel,
+        executed,
+        dropped,
+    )
