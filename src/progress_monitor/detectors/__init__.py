@@ -5,6 +5,7 @@ from progress_monitor.detectors.checker import DetectorCheckError, check_detecto
 from progress_monitor.detectors.combinators import AllOf, AnyOf
 from progress_monitor.detectors.count_regression import CountRegression
 from progress_monitor.detectors.stagnation import TrajectoryStagnation, trajectory_spread
+from progress_monitor.detectors.window import WindowDetector
 
 __all__ = [
     "MISSING_POLICIES",
@@ -16,6 +17,7 @@ __all__ = [
     "DetectorCheckError",
     "MissingPolicy",
     "TrajectoryStagnation",
+    "WindowDetector",
     "check_detector",
     "probe_sequences",
     "trajectory_spread",

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from progress_monitor.detectors.base import Anomaly, MissingPolicy, check_int, check_missing_policy
-from progress_monitor.errors import ConfigError, StateError
+from progress_monitor.detectors.base import Anomaly, MissingPolicy, check_int
+from progress_monitor.detectors.window import WindowDetector
+from progress_monitor.errors import ConfigError
 from progress_monitor.plan import Plan
-from progress_monitor.recorder import StateRecorder
 
 __all__ = ["CountRegression"]
 
 
-class CountRegression:
+class CountRegression(WindowDetector[int]):
     """Fires when the predicted number of remaining subtasks rises persistently.
 
     The last ``window`` counts are kept. The newest ``confirm`` of them are the *recent*
@@ -41,7 +41,7 @@ class CountRegression:
         [False, False, True]
     """
 
-    __slots__ = ("_history", "confirm", "drop", "enabled", "name", "on_missing", "rise", "window")
+    __slots__ = ("confirm", "drop", "rise")
 
     def __init__(
         self,
@@ -55,51 +55,32 @@ class CountRegression:
         name: str = "count_regression",
     ) -> None:
         self.confirm = check_int("confirm", confirm, 1)
-        self.window = check_int("window", window, 2)
+        super().__init__(window, on_missing=on_missing, enabled=enabled, name=name)
         if window < confirm + 1:
             raise ConfigError("window", window, f"must be >= confirm + 1 = {confirm + 1}")
         self.rise = check_int("rise", rise, 1)
         self.drop = None if drop is None else check_int("drop", drop, 1)
-        self.on_missing = check_missing_policy(on_missing)
-        self.enabled = bool(enabled)
-        self.name = name
-        self._history: StateRecorder[int] = StateRecorder(window)
 
-    @property
-    def history(self) -> StateRecorder[int]:
-        """The recorded counts (read-only use)."""
-        return self._history
+    def read(self, plan: Plan) -> int | None:
+        """The plan's remaining-subtask count."""
+        return plan.count
 
-    def reset(self) -> None:
-        """Forget all counts."""
-        self._history.clear()
-
-    def update(self, step: int, plan: Plan | None) -> Anomaly | None:
-        """Record the count of ``plan`` (if any) and check the rule."""
-        if not self.enabled:
-            return None
-        count = None if plan is None else plan.count
-        if count is None:
-            if self.on_missing == "reset":
-                self._history.clear()
-            return None
+    def judge(self, step: int) -> Anomaly | None:
+        """Every recent count against every reference count (see the class docs)."""
         history = self._history
-        history.record(step, count)
         if len(history) <= self.confirm:
             return None
         counts = history.values
         recent = counts[-self.confirm :]
         references = counts[: -self.confirm]
-        low, high = min(recent), max(recent)
-        top_ref, bottom_ref = max(references), min(references)
-        if low >= top_ref + self.rise:
+        if min(recent) >= max(references) + self.rise:
             return Anomaly(
                 self.name,
                 step,
                 f"remaining-subtask count rose: recent {list(recent)} are all >= "
                 f"{self.rise} above earlier {list(references)}",
             )
-        if self.drop is not None and high <= bottom_ref - self.drop:
+        if self.drop is not None and max(recent) <= min(references) - self.drop:
             return Anomaly(
                 self.name,
                 step,
@@ -108,19 +89,9 @@ class CountRegression:
             )
         return None
 
-    def state_dict(self) -> dict[str, Any]:
-        """The history as plain data, for :meth:`load_state_dict`."""
-        return {"history": [[r.step, r.value] for r in self._history]}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore a history saved by :meth:`state_dict`."""
-        try:
-            readings = [(int(s), int(v)) for s, v in state["history"]]
-        except (KeyError, TypeError, ValueError) as err:
-            raise StateError(f"{self.name}: bad saved state: {err!r}") from None
-        self._history.clear()
-        for s, v in readings[-self.window :]:
-            self._history.record(s, v)
+    def decode(self, data: Any) -> int:
+        """A saved count."""
+        return int(data)
 
     def __repr__(self) -> str:
         return (

@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from progress_monitor.detectors.base import Anomaly, MissingPolicy, check_int, check_missing_policy
-from progress_monitor.errors import ConfigError, StateError
+from progress_monitor.detectors.base import Anomaly, MissingPolicy
+from progress_monitor.detectors.window import WindowDetector
+from progress_monitor.errors import ConfigError
 from progress_monitor.plan import Plan, Point
-from progress_monitor.recorder import StateRecorder
 
 __all__ = ["TrajectoryStagnation", "trajectory_spread"]
 
@@ -35,7 +35,7 @@ def trajectory_spread(trajectories: tuple[Trajectory, ...]) -> float:
     return float(spread)
 
 
-class TrajectoryStagnation:
+class TrajectoryStagnation(WindowDetector[Trajectory]):
     """Fires when the planned trajectory stays the same for all of the last ``window`` queries.
 
     "The same" means a :func:`trajectory_spread` of at most ``tolerance`` pixels: every pair of
@@ -58,7 +58,7 @@ class TrajectoryStagnation:
         [False, False, True]
     """
 
-    __slots__ = ("_history", "enabled", "name", "on_missing", "tolerance", "window")
+    __slots__ = ("tolerance",)
 
     def __init__(
         self,
@@ -69,37 +69,20 @@ class TrajectoryStagnation:
         enabled: bool = True,
         name: str = "trajectory_stagnation",
     ) -> None:
-        self.window = check_int("window", window, 2)
+        super().__init__(window, on_missing=on_missing, enabled=enabled, name=name)
         if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)):
             raise ConfigError("tolerance", tolerance, "must be a number >= 0")
         if not (math.isfinite(tolerance) and tolerance >= 0):
             raise ConfigError("tolerance", tolerance, "must be a finite number >= 0")
         self.tolerance = float(tolerance)
-        self.on_missing = check_missing_policy(on_missing)
-        self.enabled = bool(enabled)
-        self.name = name
-        self._history: StateRecorder[Trajectory] = StateRecorder(window)
 
-    @property
-    def history(self) -> StateRecorder[Trajectory]:
-        """The recorded trajectories (read-only use)."""
-        return self._history
+    def read(self, plan: Plan) -> Trajectory | None:
+        """The plan's planned trajectory."""
+        return plan.trajectory
 
-    def reset(self) -> None:
-        """Forget all trajectories."""
-        self._history.clear()
-
-    def update(self, step: int, plan: Plan | None) -> Anomaly | None:
-        """Record the trajectory of ``plan`` (if any) and check the rule."""
-        if not self.enabled:
-            return None
-        trajectory = None if plan is None else plan.trajectory
-        if trajectory is None:
-            if self.on_missing == "reset":
-                self._history.clear()
-            return None
+    def judge(self, step: int) -> Anomaly | None:
+        """A full window whose spread is within the tolerance."""
         history = self._history
-        history.record(step, trajectory)
         if not history.full:
             return None
         trajectories = history.values
@@ -119,21 +102,13 @@ class TrajectoryStagnation:
             f"(steps {history[0].step}..{step}, spread {spread:g} px <= {self.tolerance:g} px)",
         )
 
-    def state_dict(self) -> dict[str, Any]:
-        """The history as plain data, for :meth:`load_state_dict`."""
-        return {"history": [[r.step, [list(p) for p in r.value]] for r in self._history]}
+    def encode(self, value: Trajectory) -> Any:
+        """A trajectory as a list of ``[x, y]`` pairs."""
+        return [list(p) for p in value]
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore a history saved by :meth:`state_dict`."""
-        try:
-            readings = [
-                (int(s), tuple(Point(int(x), int(y)) for x, y in traj)) for s, traj in state["history"]
-            ]
-        except (KeyError, TypeError, ValueError) as err:
-            raise StateError(f"{self.name}: bad saved state: {err!r}") from None
-        self._history.clear()
-        for s, traj in readings[-self.window :]:
-            self._history.record(s, traj)
+    def decode(self, data: Any) -> Trajectory:
+        """A saved trajectory."""
+        return tuple(Point(int(x), int(y)) for x, y in data)
 
     def __repr__(self) -> str:
         return (
