@@ -18,7 +18,8 @@ Example:
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any, Final
 
 import numpy as np
@@ -45,6 +46,19 @@ ACTION_DIM: Final = 7
 _ROBOSUITE_INIT_SEED: Final = 20240607
 _N_ROBOSUITE_INIT_STATES: Final = 50
 _FIXTURE_SEED: Final = 0
+_MODEL_SEED: Final = 0
+
+
+@contextmanager
+def _global_rng_seeded(seed: int) -> Iterator[None]:
+    """Run robosuite/LIBERO code that draws from numpy's global RNG under a fixed seed, then
+    give the caller's global RNG state back untouched."""
+    saved = np.random.get_state()
+    try:
+        np.random.seed(seed)
+        yield
+    finally:
+        np.random.set_state(saved)
 
 
 ImageTransform = Callable[[NDArray[np.uint8]], NDArray[np.uint8]]
@@ -225,12 +239,8 @@ class SimEnv:
             # LIBERO re-samples fixture poses (cabinets, stoves) at every reset from numpy's global
             # RNG, outside the saved MuJoCo state. Sample them once under a fixed seed (restoring
             # the caller's global RNG state) and reuse them, so episodes are bit-for-bit repeatable.
-            saved = np.random.get_state()
-            try:
-                np.random.seed(_FIXTURE_SEED)
+            with _global_rng_seeded(_FIXTURE_SEED):
                 self._raw.reset()
-            finally:
-                np.random.set_state(saved)
             model = self.sim.model
             self._fixture_pose = (np.array(model.body_pos), np.array(model.body_quat))
             self._settle()
@@ -548,7 +558,10 @@ def make_env(task: str | TaskSpec, config: EnvConfig | None = None) -> SimEnv:
     """
     spec = get_task(task) if isinstance(task, str) else task
     cfg = config or EnvConfig()
-    raw = _libero_env(spec, cfg) if spec.family == "libero" else _robosuite_env(spec, cfg)
+    # Model construction samples object sizes (robosuite's cubes) from the global RNG: fix it, so
+    # every process builds the same world and the same initial states.
+    with _global_rng_seeded(_MODEL_SEED):
+        raw = _libero_env(spec, cfg) if spec.family == "libero" else _robosuite_env(spec, cfg)
     return SimEnv(spec, cfg, raw)
 
 
