@@ -48,6 +48,11 @@ _ROT_SCALE: Final = 0.5  # OSC_POSE: radians per unit of rotation action
 _MAX_GRASP_WIDTH: Final = 0.07  # wider objects are grasped by their rim
 _REPLAN_SHIFT: Final = 0.03  # an object displaced this far before the grasp is picked anew
 _RIM_INSET: Final = 0.008  # grasp point inside the outer rim edge: on the wall itself
+_TALL_FRACTION: Final = 0.75  # objects taller than this share of a container's depth go in lowered
+_FLOOR_MARGIN: Final = 0.03  # release height of a lowered object's bottom above the container's bottom
+_TILTED: Final = math.cos(math.radians(8.0))  # a vessel whose axis leans more than this is "tilted"
+_REPLAN_TURN: Final = 0.25  # radians an object turns before the grasp (settling, tipping) to be picked anew
+_REPLAN_DROP: Final = 0.02  # metres an object falls or rises before the grasp to be picked anew
 _RIM_OBJECTS: Final = ("bowl", "mug", "cup", "ramekin")  # open vessels: grasp the rim, not the middle
 
 
@@ -121,6 +126,7 @@ class _PickPlan:
     hold_offset: float  # grip height above the object's bottom once grasped
     ground: float  # the object's bottom when the pick was planned
     object_xy: NDArray[np.float64]  # the object's centre when the pick was planned
+    object_rot: NDArray[np.float64]  # the object's rotation matrix when the pick was planned
 
 
 _TABLE_PREFIX = re.compile(
@@ -159,6 +165,7 @@ class ScriptedExpert:
         self._last_pos: NDArray[np.float64] | None = None
         self._stall = 0
         self._xy_offset = np.zeros(2)
+        self._grip_gap = 0.0
         self._ready = False
 
     # -- public --------------------------------------------------------------------------------
@@ -189,6 +196,7 @@ class ScriptedExpert:
         self._last_pos = None
         self._stall = 0
         self._xy_offset = np.zeros(2)
+        self._grip_gap = 0.0
         self._ready = True
 
     def __call__(self, observation: Observation, instruction: str) -> PolicyOutput:
@@ -249,7 +257,7 @@ class ScriptedExpert:
             raise RuntimeError(f"expert has no pick plan in phase {self._phase} (goal {goal})")
         pos = obs.eef_pos
         in_phase = step - self._phase_start
-        held = env.is_grasping(goal.obj)
+        held = env.is_grasping(goal.obj) or (self._phase in _HOLDING and self._carried(goal, pos))
         phase = self._phase
         if phase is Phase.LOWER and not held and _reached(pos, self._release_point(goal), 0.03):
             self._set_phase(Phase.RELEASE, step)
@@ -259,8 +267,13 @@ class ScriptedExpert:
             self._set_phase(Phase.APPROACH, step)
             return
         if phase in (Phase.APPROACH, Phase.DESCEND) and not held:
-            moved = np.linalg.norm(env.object_extents(goal.obj).center[:2] - pick.object_xy)
-            if moved > _REPLAN_SHIFT:  # knocked away (not a nudge by the fingers): plan again
+            ext = env.object_extents(goal.obj)
+            moved = np.linalg.norm(ext.center[:2] - pick.object_xy)
+            now = _quat_matrix(env.object_pose(goal.obj).quat)
+            turned = np.linalg.norm(rotation_error(pick.object_rot, now))
+            fell = abs(float(ext.low[2]) - pick.ground) > _REPLAN_DROP
+            if moved > _REPLAN_SHIFT or (phase is Phase.APPROACH and (turned > _REPLAN_TURN or fell)):
+                # knocked away, tipped over or still falling (not a nudge by the fingers): plan again
                 self._pick = self._plan_pick(goal)
                 self._set_phase(Phase.APPROACH, step)
                 return
@@ -272,6 +285,7 @@ class ScriptedExpert:
                 self._set_phase(Phase.GRASP, step)
         elif phase is Phase.GRASP:
             if in_phase >= cfg.grasp_steps:
+                self._grip_gap = float(pos[2] - env.object_extents(goal.obj).low[2])
                 self._set_phase(Phase.LIFT, step)
         elif phase is Phase.LIFT:
             if goal.relation == "lift":
@@ -296,6 +310,13 @@ class ScriptedExpert:
             self._phase, self._pick = None, None
             self._advance(obs)
 
+    def _carried(self, goal: Goal, pos: NDArray[np.float64]) -> bool:
+        """Whether the object rises with the hand although one finger pad lost contact (a rim
+        grasp that swings): off its support, at the height below the grip it was grasped at."""
+        low = float(self.env.object_extents(goal.obj).low[2])
+        lifted = self._pick is not None and low > self._pick.ground + 0.02
+        return lifted and abs(float(pos[2]) - low - self._grip_gap) < 0.04
+
     def _rot_ok(self, tolerance: float) -> bool:
         if self._pick is None:
             return True
@@ -311,6 +332,8 @@ class ScriptedExpert:
         if width <= _MAX_GRASP_WIDTH and not any(word in goal.obj for word in _RIM_OBJECTS):
             grasp[2] = max(ext.low[2] + 0.012, min(ext.center[2], ext.high[2] - 0.02))
             grasp[:2] = self._clear_grasp_point(goal, ext, grasp, axis)
+        elif (tilted := self._tilted_rim_point(goal, ext)) is not None:
+            grasp, axis = tilted
         else:
             # Open vessels and wide objects: grasp the rim, fingers radial, on the side whose
             # hand footprint keeps the most clearance from taller neighbours (ties: the side
@@ -324,8 +347,51 @@ class ScriptedExpert:
         rotation = rot_z(yaw) @ self._init_rot
         pregrasp = grasp + np.array([0.0, 0.0, self.config.approach_height])
         return _PickPlan(
-            grasp, pregrasp, rotation, float(grasp[2] - ext.low[2]), float(ext.low[2]), ext.center[:2].copy()
+            grasp,
+            pregrasp,
+            rotation,
+            float(grasp[2] - ext.low[2]),
+            float(ext.low[2]),
+            ext.center[:2].copy(),
+            _quat_matrix(env.object_pose(goal.obj).quat),
         )
+
+    def _tilted_rim_point(
+        self, goal: Goal, ext: Extents
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """Rim grasp of a vessel lying tilted (on a support's edge): ``(grasp, closing axis)``.
+
+        Of the rim, only the two points on the horizontal line through the rim's centre have a
+        vertical wall a vertical hand can pinch; the one whose hand footprint keeps the most
+        clearance is taken (ties: the robot side). ``None`` for an upright object.
+        """
+        if not any(word in goal.obj for word in _RIM_OBJECTS):
+            return None
+        pose = self.env.object_pose(goal.obj)
+        rot = _quat_matrix(pose.quat)
+        up = rot[:, 2]
+        if up[2] > _TILTED:
+            return None
+        local = (ext.corners - pose.pos) @ rot
+        lo, hi = local.min(axis=0), local.max(axis=0)
+        centre = pose.pos + rot @ np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), hi[2]])
+        radius = max(0.25 * float(hi[0] - lo[0] + hi[1] - lo[1]) - _RIM_INSET, 0.0)
+        side = np.array([-up[1], up[0], 0.0])
+        side /= max(float(np.linalg.norm(side)), 1e-9)
+        toward = self.env.robot_base_pos - centre
+        obstacles = self._obstacles(goal, ext, float(centre[2]) - 0.02)
+        best: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
+        for sign in (1.0, -1.0):
+            u = sign * side
+            point = centre + radius * u
+            footprint = point[:2] + np.outer(np.linspace(-0.09, 0.09, 7), u[:2])
+            clearance = min((_box_distance(footprint, o) for o in obstacles), default=1.0)
+            score = min(clearance, 0.06) + (0.001 if float(u[:2] @ toward[:2]) > 0 else 0.0)
+            if best is None or score > best[0]:
+                best = (score, point, u)
+        assert best is not None
+        grasp = best[1] - np.array([0.0, 0.0, 0.02])
+        return grasp, best[2]
 
     def _obstacles(self, goal: Goal, ext: Extents, height: float) -> list[Extents]:
         """Other objects rising above ``height`` that do not contain the object (its support)."""
@@ -395,7 +461,11 @@ class ScriptedExpert:
     def _hold_xy(self, goal: Goal) -> NDArray[np.float64]:
         """Grip-site minus object-centre offset in the plane (non-zero for rim grasps)."""
         if self._phase in _HOLDING:
-            self._xy_offset = self.env.grip_pos[:2] - self.env.object_extents(goal.obj).center[:2]
+            # A vessel carried tilted tips upright about its low edge, ending near its base centre.
+            tilted = self._pick is not None and self._pick.object_rot[2, 2] <= _TILTED
+            env = self.env
+            centre = env.object_pose(goal.obj).pos if tilted else env.object_extents(goal.obj).center
+            self._xy_offset = env.grip_pos[:2] - centre[:2]
         return self._xy_offset
 
     def _target_top(self, goal: Goal) -> float:
@@ -410,8 +480,20 @@ class ScriptedExpert:
     def _release_point(self, goal: Goal) -> NDArray[np.float64]:
         target = self.env.target_pos(_target(goal)).copy()
         target[:2] += self._hold_xy(goal)
-        target[2] = self._target_top(goal) + 0.015 + self._hold_offset(goal)
+        target[2] = self._release_bottom(goal) + self._hold_offset(goal)
         return target
+
+    def _release_bottom(self, goal: Goal) -> float:
+        """Height of the object's bottom at release: just above the target's top, except that a
+        tall object going *in* a container is lowered to near its floor (dropped from the rim it
+        tilts and lodges on the rim or stays wedged in the open fingers)."""
+        top = self._target_top(goal)
+        if goal.relation == "in":
+            ext = self.env.object_extents(goal.obj)
+            floor = float(self.env.object_extents(_target(goal)).low[2]) + _FLOOR_MARGIN
+            if float(ext.high[2] - ext.low[2]) > _TALL_FRACTION * (top - floor):
+                return floor
+        return top + 0.015
 
     def _retreat_height(self, goal: Goal) -> float:
         return self._release_point(goal)[2] + 0.06
@@ -513,7 +595,7 @@ class ScriptedExpert:
 
     def _future_release(self, goal: Goal, pick: _PickPlan) -> NDArray[np.float64]:
         target = self.env.target_pos(_target(goal)).copy()
-        target[2] = self._target_top(goal) + 0.015 + pick.hold_offset
+        target[2] = self._release_bottom(goal) + pick.hold_offset
         return target
 
     def _waypoints(self, pos: NDArray[np.float64]) -> list[NDArray[np.float64]]:
@@ -569,6 +651,18 @@ def _target(goal: Goal) -> str:
     if goal.target is None:
         raise ValueError(f"goal {goal} has no target to place the object at")
     return goal.target
+
+
+def _quat_matrix(quat: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation matrix of a unit quaternion ``(w, x, y, z)``."""
+    w, x, y, z = (float(v) for v in quat)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _box_distance(points: NDArray[np.float64], box: Extents) -> float:
