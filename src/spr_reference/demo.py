@@ -1,0 +1,279 @@
+"""``spr demo``: one episode with an injected failure, the monitor detecting it, the rewind, the recovery.
+
+By default it runs the shipped ``lift`` checkpoint (``spr_reference/model/checkpoints/lift.safetensors``)
+on the ``lift`` task, initial state 0, with the gripper forced open 3 steps after the grasp for
+25 steps (the cube is dropped while being lifted; ``DropObject`` of the harness). The monitor
+(preset ``paper``) sees the remaining-subtask count rise back from 1 to 2, starts a rewind
+(``return to initial position`` for 3 queries), and the policy picks the cube up again. The same
+episode is then run without the monitor for comparison. When no checkpoint is shipped (or with
+``--policy expert``) the scripted expert is the policy, on ``stack`` with the red cube dropped in
+transport (the expert re-plans so fast after a drop on ``lift`` that the count is back before the
+monitor's confirmation window fills); the output says which policy ran.
+
+Writes ``<out>/demo.rrd`` (rerun), ``<out>/demo.gif`` (annotated), ``<out>/frame_*.png`` (the
+frames at the fault, the rewind and the end), ``<out>/demo_log.jsonl`` (per-query log for
+``progress-monitor replay``) and ``<out>/report.json``; prints a short report.
+
+Example::
+
+    spr demo --out demo_out
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+__all__ = ["CHECKPOINT_DEMO", "EXPERT_DEMO", "DemoSetup", "add_demo_parser", "format_report", "run_demo"]
+
+_log = logging.getLogger("spr.demo")
+
+
+@dataclass(frozen=True)
+class DemoSetup:
+    """One demo scenario: the task, initial state, step limit and the injected drop.
+
+    Attributes:
+        task: the task name.
+        init_state: the initial-state index.
+        max_steps: the step limit.
+        trigger: ``"grasped"`` (drop while lifting) or ``"lifted"`` (drop in transport).
+        delay: steps after the trigger event before the gripper is forced open.
+        duration: steps the gripper is held open.
+        story: how the failure reads in the report.
+    """
+
+    task: str
+    init_state: int
+    max_steps: int
+    trigger: str
+    delay: int
+    duration: int
+    story: str
+    image_size: int = 128
+    seed: int = 0
+
+    def fault(self) -> Any:
+        """The harness fault spec."""
+        from spr_reference.sim import DropObject, Trigger
+
+        return DropObject(trigger=Trigger(on=self.trigger, delay=self.delay), duration=self.duration)
+
+
+CHECKPOINT_DEMO: Final = DemoSetup(
+    "lift",
+    0,
+    200,
+    "grasped",
+    3,
+    25,
+    "the gripper opens 3 steps after the grasp: the cube drops while being lifted",
+)
+"""The scenario with the shipped ``lift`` checkpoint."""
+
+EXPERT_DEMO: Final = DemoSetup(
+    "stack", 0, 400, "lifted", 5, 15, "the gripper opens while the red cube is carried: it drops in transport"
+)
+"""The scenario with the scripted expert (used when no checkpoint ships, or ``--policy expert``)."""
+
+
+def _choose_policy(choice: str) -> tuple[str, DemoSetup]:
+    """``("checkpoint", CHECKPOINT_DEMO)`` or ``("expert", EXPERT_DEMO)``."""
+    if choice in ("auto", "spr"):
+        from spr_reference.eval.policies import default_checkpoint_dir
+
+        path = default_checkpoint_dir() / f"{CHECKPOINT_DEMO.task}.safetensors"
+        if path.is_file():
+            try:
+                import safetensors  # noqa: F401
+                import torch  # noqa: F401
+
+                return "checkpoint", CHECKPOINT_DEMO
+            except ImportError as err:
+                if choice == "spr":
+                    raise ImportError(f"the checkpoint needs torch and safetensors: {err}") from None
+                _log.warning("cannot load the checkpoint (%s); using the scripted expert", err)
+        elif choice == "spr":
+            raise FileNotFoundError(
+                f"no shipped checkpoint at {path}; train one (docs/model.md section 8) or use --policy expert"
+            )
+    return "expert", EXPERT_DEMO
+
+
+def _build(kind: str, setup: DemoSetup) -> tuple[Any, Any, str]:
+    from spr_reference.eval.policies import default_checkpoint_dir
+    from spr_reference.sim import EnvConfig, ExpertConfig, ScriptedExpert, make_env
+
+    env = make_env(setup.task, EnvConfig(image_size=setup.image_size))  # same scene in every process
+    if kind == "expert":
+        return (
+            env,
+            ScriptedExpert(env, ExpertConfig(chunk_size=8)),
+            "the scripted expert (no checkpoint used)",
+        )
+    from spr_reference.model import SPRPolicy
+
+    path = default_checkpoint_dir() / f"{setup.task}.safetensors"
+    return env, SPRPolicy.from_checkpoint(path, threads=1), f"the shipped SPR checkpoint {path.name}"
+
+
+def _save_pngs(result: Any, capture: Any, out: Path) -> list[Path]:
+    import imageio.v2 as imageio
+
+    from spr_reference.viz.annotate import annotate_frame
+    from spr_reference.viz.timeline import episode_events, episode_frames
+
+    frames = episode_frames(result, capture)
+    marks = {e.kind: e.step for e in reversed(episode_events(result))}
+    wanted = {"fault": marks.get("fault"), "rewind": marks.get("rewind_start"), "end": result.steps}
+    paths = []
+    for name, step in wanted.items():
+        if step is None or not frames:
+            continue
+        image, info = min(
+            frames, key=lambda f: (abs(f[1].step - step - (4 if name != "end" else 0)), f[1].step)
+        )
+        path = out / f"frame_{name}.png"
+        imageio.imwrite(path, annotate_frame(image, info))
+        paths.append(path)
+    return paths
+
+
+def _summary(result: Any) -> dict[str, Any]:
+    from spr_reference.viz.timeline import episode_events
+
+    return {
+        "success": result.success,
+        "success_step": result.success_step,
+        "steps": result.steps,
+        "rewinds": result.rewinds,
+        "queries": len(result.queries),
+        "counts": [None if q.plan is None else q.plan.count for q in result.queries],
+        "instructions": [q.instruction for q in result.queries],
+        "events": [e.text for e in episode_events(result)],
+        "wall_time_s": round(result.wall_time, 2),
+    }
+
+
+def run_demo(
+    out: str | Path = "demo_out", *, policy: str = "auto", compare: bool = True, every: int = 2
+) -> dict[str, Any]:
+    """Run the demo and write its files into ``out``; returns the report (also ``report.json``).
+
+    Args:
+        out: output folder.
+        policy: ``"auto"`` (shipped checkpoint if any, else the expert), ``"spr"`` or ``"expert"``.
+        compare: also run the same episode without the monitor.
+        every: render a video frame every ``every`` steps (besides the query images).
+    """
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from progress_monitor import ProgressMonitor
+    from spr_reference.eval.episode import write_episode_log
+    from spr_reference.sim import run_episode
+    from spr_reference.viz import FrameCapture, save_rerun, save_video
+
+    start = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    kind, setup = _choose_policy(policy)
+    env, agent, used = _build(kind, setup)
+    fault = setup.fault()
+    kwargs: dict[str, Any] = {
+        "init_state": setup.init_state,
+        "max_steps": setup.max_steps,
+        "faults": [fault],
+        "seed": setup.seed,
+    }
+    capture = FrameCapture(every=every)
+    result = run_episode(env, agent, ProgressMonitor.from_preset("paper"), hooks=[capture], **kwargs)
+    if result.steps not in capture.frames:  # the last frame, so the video ends on the outcome
+        capture(env, env.observe(render=True), None)
+    rrd = save_rerun(result, capture, out / "demo.rrd", title=f"task {setup.task}, policy: {used}")
+    gif = save_video(result, capture, out / "demo.gif", fps=6)
+    pngs = _save_pngs(result, capture, out)
+    log = write_episode_log(
+        out / "demo_log.jsonl",
+        f"demo-{setup.task}-{setup.init_state}",
+        env.instruction,
+        result,
+        meta={"demo": setup.__dict__, "policy": used, "monitor": "preset:paper"},
+        extra={"policy": used, "rewinds": result.rewinds, "faults": [list(f) for f in result.faults]},
+    )
+    report: dict[str, Any] = {
+        "policy": used,
+        "task": setup.task,
+        "instruction": env.instruction,
+        "init_state": setup.init_state,
+        "failure": setup.story,
+        "fault": fault.model_dump(mode="json"),
+        "monitor": "ProgressMonitor preset 'paper'",
+        "with_monitor": _summary(result),
+        "files": [str(p) for p in (rrd, gif, log, *pngs)],
+    }
+    if compare:
+        report["without_monitor"] = _summary(run_episode(env, agent, None, **kwargs))
+    env.close()
+    report["total_time_s"] = round(time.perf_counter() - start, 1)
+    (out / "report.json").write_text(json.dumps(report, indent=2), encoding="utf-8")
+    return report
+
+
+def _outcome(summary: dict[str, Any]) -> str:
+    if summary["success"]:
+        return f"SUCCESS at step {summary['success_step']}"
+    return f"FAILED after {summary['steps']} steps"
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """The short human-readable report printed by ``spr demo``."""
+    w = report["with_monitor"]
+    counts = "".join(
+        "R" if i == "return to initial position" else str(c)
+        for c, i in zip(w["counts"], w["instructions"], strict=True)
+    )
+    fault = report["fault"]
+    lines = [
+        f"SPR demo: task {report['task']!r} ({report['instruction']!r}), "
+        f"initial state {report['init_state']}",
+        f"policy: {report['policy']}",
+        f"injected failure: {report['failure']} (DropObject on={fault['trigger']['on']!r}, "
+        f"delay {fault['trigger']['delay']}, {fault['duration']} steps open)",
+        "with the progress monitor (preset 'paper'):",
+        *(f"  - {e}" for e in w["events"]),
+        f"  remaining count per query: {counts}  (R = a query under the rewind instruction)",
+        f"  outcome: {_outcome(w)}, {w['rewinds']} rewind(s)",
+    ]
+    if "without_monitor" in report:
+        lines.append(f"same episode without the monitor: {_outcome(report['without_monitor'])}")
+    lines += [f"wrote: {', '.join(report['files'])}", f"total time {report['total_time_s']} s"]
+    return "\n".join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    report = run_demo(args.out, policy=args.policy, compare=not args.no_compare, every=args.every)
+    print(format_report(report))
+    return 0
+
+
+def add_demo_parser(commands: Any) -> argparse.ArgumentParser:
+    """Register ``spr demo`` on the ``spr`` subcommand parser."""
+    p: argparse.ArgumentParser = commands.add_parser(
+        "demo", help="one episode: injected drop, detection, rewind, recovery"
+    )
+    p.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder (default demo_out/)")
+    p.add_argument(
+        "--policy",
+        choices=("auto", "spr", "expert"),
+        default="auto",
+        help="auto: the shipped checkpoint if present, else the scripted expert",
+    )
+    p.add_argument("--no-compare", action="store_true", help="skip the run without the monitor")
+    p.add_argument("--every", type=int, default=2, help="video frame every N steps (default 2)")
+    p.set_defaults(handler=_run)
+    return p

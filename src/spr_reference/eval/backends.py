@@ -1,0 +1,127 @@
+"""Execution backends for evaluation jobs: in-process, a local process pool, or Ray.
+
+Each yields one record per job as jobs finish, in any order. The process pool uses the ``spawn``
+start method (a fresh interpreter per worker, so no MuJoCo/EGL state is inherited) and sets
+``MUJOCO_GL=egl`` in each worker before anything imports robosuite; every worker keeps its own
+simulators and policies cached across jobs. A worker that dies (segfault, out of memory) turns
+its in-flight jobs into ``crashed`` records; the pool is rebuilt for the rest.
+
+Ray (``--backend ray``) needs the ``ray`` extra: ``pip install progress-monitor[ray]``. It runs
+``run_job`` as remote tasks (``ray.init(address=...)`` to join a cluster; local otherwise).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from multiprocessing import get_context
+from typing import Any, Final
+
+from spr_reference.eval.episode import EpisodeJob, run_job
+
+__all__ = ["BACKENDS", "run_jobs"]
+
+BACKENDS: Final = ("serial", "process", "ray")
+
+
+def _worker_init() -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _crashed(job: EpisodeJob, error: str) -> dict[str, Any]:
+    from dataclasses import asdict
+
+    return {"job_id": job.job_id, **asdict(job), "status": "crashed", "error": error, "wall_time": None}
+
+
+def _serial(jobs: Sequence[EpisodeJob]) -> Iterator[dict[str, Any]]:
+    for job in jobs:
+        yield run_job(job)
+
+
+def _process(
+    jobs: Sequence[EpisodeJob], workers: int, fn: Callable[[EpisodeJob], dict[str, Any]] = run_job
+) -> Iterator[dict[str, Any]]:
+    pending = list(jobs)
+    while pending:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_worker_init) as pool:
+            futures: dict[Future[dict[str, Any]], EpisodeJob] = {}
+            broken = False
+            while (pending or futures) and not broken:
+                while pending and len(futures) < 2 * workers:
+                    job = pending.pop(0)
+                    futures[pool.submit(fn, job)] = job
+                done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                for future in done:
+                    job = futures.pop(future)
+                    try:
+                        yield future.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        yield _crashed(job, "BrokenProcessPool: the worker process died during the episode")
+                    except Exception as err:
+                        yield _crashed(job, f"{type(err).__name__}: {err}")
+            if broken:
+                for job in futures.values():  # their worker pool is gone: record them, go on
+                    yield _crashed(job, "BrokenProcessPool: a worker process died while this job was queued")
+
+
+def _ray(jobs: Sequence[EpisodeJob], workers: int, address: str | None) -> Iterator[dict[str, Any]]:
+    try:
+        import ray
+    except ImportError:
+        raise ImportError(
+            "the ray backend needs ray: pip install progress-monitor[ray]  (or pip install 'ray>=2.9')"
+        ) from None
+    if not ray.is_initialized():
+        if address:
+            ray.init(address=address, runtime_env={"env_vars": {"MUJOCO_GL": "egl"}})
+        else:
+            ray.init(
+                num_cpus=workers, include_dashboard=False, runtime_env={"env_vars": {"MUJOCO_GL": "egl"}}
+            )
+    remote = ray.remote(num_cpus=1, max_retries=0)(run_job)
+    refs = {remote.remote(job): job for job in jobs}
+    while refs:
+        done, _ = ray.wait(list(refs), num_returns=1)
+        for ref in done:
+            job = refs.pop(ref)
+            try:
+                yield ray.get(ref)
+            except Exception as err:
+                yield _crashed(job, f"{type(err).__name__}: {err}")
+
+
+def run_jobs(
+    jobs: Sequence[EpisodeJob], *, backend: str = "process", workers: int = 2, ray_address: str | None = None
+) -> Iterator[dict[str, Any]]:
+    """Run ``jobs`` and yield one record per job as each finishes.
+
+    Args:
+        jobs: the episodes to run.
+        backend: ``"process"`` (default), ``"serial"`` (this process) or ``"ray"``.
+        workers: worker processes (process pool) or CPUs (local Ray).
+        ray_address: a Ray cluster address (default: start Ray locally).
+
+    Raises:
+        ValueError: unknown backend or ``workers < 1``.
+        ImportError: ``backend="ray"`` without ray installed (the message gives the install command).
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; valid backends: {', '.join(BACKENDS)}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, actual value: {workers}")
+    if backend == "serial" or not jobs:
+        return _serial(jobs)
+    if backend == "process":
+        return _process(jobs, workers)
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        raise ImportError(
+            "the ray backend needs ray: pip install progress-monitor[ray]  (or pip install 'ray>=2.9')"
+        )
+    return _ray(jobs, workers, ray_address)

@@ -1,0 +1,102 @@
+"""``spr eval``: the command-line front of :func:`spr_reference.eval.evaluate`.
+
+Example::
+
+    spr eval --tasks lift,stack,libero_object --suite nominal,camera,faults \
+        --policies baseline,no-rewind,spr --episodes 50 --out results/
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_eval_parser"]
+
+_log = logging.getLogger("spr.eval")
+
+
+def _split(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def _run(args: argparse.Namespace) -> int:
+    from spr_reference.eval.policies import PolicyUnavailableError
+    from spr_reference.eval.run import EvalConfig, evaluate
+
+    config = EvalConfig(
+        tasks=_split(args.tasks),
+        suites=_split(args.suite),
+        policies=_split(args.policies),
+        episodes=args.episodes,
+        out=args.out,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        steps_factor=args.steps_factor,
+        image_size=args.image_size,
+        checkpoints=None if args.checkpoints is None else str(args.checkpoints),
+        preset=args.preset,
+        backend=args.backend,
+        workers=args.workers,
+        ray_address=args.ray_address,
+        skip_unavailable=args.skip_unavailable,
+        retry_crashed=args.retry_crashed,
+        progress=not args.quiet,
+    )
+    if args.dry_run:
+        from spr_reference.eval.run import plan_jobs
+
+        try:
+            jobs = plan_jobs(config)
+        except (PolicyUnavailableError, ValueError) as err:
+            _log.error("%s", err)
+            return 2
+        cells = sorted({(j.task, j.suite, j.policy) for j in jobs})
+        print(f"{len(jobs)} episodes in {len(cells)} cells")
+        for line in config.skipped:
+            print(f"skipped: {line}")
+        return 0
+    command = "spr " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["eval"] else None
+    try:
+        paths = evaluate(config, command=command, report_only=args.report_only)
+    except (PolicyUnavailableError, ValueError, ImportError) as err:
+        _log.error("%s", err)
+        return 2
+    for kind, path in paths.items():
+        _log.info("wrote %s: %s", kind, path)
+    print(paths["markdown"].read_text(encoding="utf-8"))
+    return 0
+
+
+def add_eval_parser(commands: Any) -> argparse.ArgumentParser:
+    """Register ``spr eval`` on the ``spr`` subcommand parser."""
+    p: argparse.ArgumentParser = commands.add_parser(
+        "eval", help="closed-loop evaluation: success tables, plots, rewind stats"
+    )
+    p.add_argument(
+        "--tasks", required=True, help="comma-separated: lift, stack, libero_object (= all tasks)..."
+    )
+    p.add_argument("--suite", default="nominal", help="comma-separated suites (default nominal)")
+    p.add_argument("--policies", default="spr", help="comma-separated policies (default spr)")
+    p.add_argument("--episodes", type=int, default=50, help="episodes per cell (default 50)")
+    p.add_argument("--out", type=Path, default=Path("results"), help="output folder (default results/)")
+    p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
+    p.add_argument("--max-steps", type=int, default=None, help="step limit (default: the task's x factor)")
+    p.add_argument("--steps-factor", type=float, default=1.0, help="multiplies the task's limit (SPR: 2)")
+    p.add_argument("--image-size", type=int, default=128, help="policy camera size (default 128)")
+    p.add_argument("--checkpoints", type=Path, default=None, help="checkpoint folder (default: shipped)")
+    p.add_argument("--preset", default="paper", help="monitor preset: paper or sprvla (default paper)")
+    p.add_argument("--backend", choices=("process", "serial", "ray"), default="process")
+    p.add_argument("--workers", type=int, default=2, help="parallel workers (default 2)")
+    p.add_argument("--ray-address", default=None, help="Ray cluster address (default: local)")
+    p.add_argument("--skip-unavailable", action="store_true", help="skip cells whose checkpoint is missing")
+    p.add_argument("--retry-crashed", action="store_true", help="rerun episodes recorded as crashed")
+    p.add_argument("--report-only", action="store_true", help="write the report from recorded episodes")
+    p.add_argument("--dry-run", action="store_true", help="only print the planned episodes and skips")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=_run)
+    return p

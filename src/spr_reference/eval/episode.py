@@ -1,0 +1,204 @@
+"""One evaluation episode: the job description and the worker function that runs it.
+
+A job is plain data (it crosses process and Ray boundaries). ``run_job`` builds (and caches, per
+worker process) the environment and the policy, runs the episode with the harness runner,
+writes the per-query log with :class:`progress_monitor.RolloutLogWriter` (readable by
+``progress-monitor replay``) and returns a JSON-ready record. Any exception becomes a record
+with ``status="crashed"`` and the error text: a crashed episode is never dropped.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import time
+import traceback
+import zlib
+from collections import OrderedDict
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["EpisodeJob", "episode_seed", "run_job", "write_episode_log"]
+
+_ENVS: OrderedDict[tuple[str, int], Any] = OrderedDict()
+_MAX_ENVS = 3  # simulators kept per worker (a LIBERO scene holds a few hundred MB)
+_POLICIES: dict[tuple[str, str], Any] = {}
+
+
+@dataclass(frozen=True)
+class EpisodeJob:
+    """Everything that fixes one episode.
+
+    Attributes:
+        task: the task name as given (``lift``, ``libero_object/3``).
+        suite: the suite name (``nominal``, ``camera``, ``libero-pro:lan``...).
+        policy: the policy name (``spr``, ``baseline+reverse-replay``...).
+        episode: the episode index; the initial state is ``episode % number of initial states``.
+        seed: the perturbation/fault seed (shared by every policy, so episodes pair up).
+        max_steps: the step limit.
+        image_size: the policy camera resolution.
+        checkpoints: the checkpoint folder (``None``: shipped checkpoints).
+        preset: the monitor preset.
+        log_dir: where the per-episode JSONL log goes.
+    """
+
+    task: str
+    suite: str
+    policy: str
+    episode: int
+    seed: int
+    max_steps: int
+    image_size: int
+    checkpoints: str | None
+    preset: str
+    log_dir: str
+
+    @property
+    def job_id(self) -> str:
+        """A stable id, also the log's file name."""
+        return f"{self.task}|{self.suite}|{self.policy}|{self.episode:04d}"
+
+    @property
+    def log_path(self) -> Path:
+        """The episode's per-query JSONL log."""
+        return Path(self.log_dir) / (re.sub(r"[^A-Za-z0-9_.-]+", "_", self.job_id) + ".jsonl")
+
+
+def episode_seed(base: int, task: str, suite: str, episode: int) -> int:
+    """The seed of an episode: a stable function of the run seed, task, suite and index (not the policy)."""
+    return (zlib.crc32(f"{base}|{task}|{suite}".encode()) + 1_000_003 * episode) % (2**31)
+
+
+def _env(task: str, image_size: int) -> Any:
+    key = (task, image_size)
+    if key not in _ENVS:
+        from spr_reference.sim import EnvConfig, make_env
+
+        # make_env builds every model under a fixed seed, so all workers see the same scene.
+        _ENVS[key] = make_env(task, EnvConfig(image_size=image_size))
+        while len(_ENVS) > _MAX_ENVS:
+            old_key, old_env = _ENVS.popitem(last=False)
+            old_env.close()
+            for policy_key in [k for k in _POLICIES if k[1] == old_key[0]]:
+                del _POLICIES[policy_key]
+    _ENVS.move_to_end(key)
+    return _ENVS[key]
+
+
+def _answer_text(query: Any) -> str | None:
+    if isinstance(query.answer, str):
+        return query.answer
+    from progress_monitor import format_plan
+
+    try:
+        return format_plan(query.plan)
+    except Exception:
+        return None
+
+
+def write_episode_log(
+    path: str | Path,
+    episode_id: str,
+    instruction: str,
+    result: Any,
+    *,
+    meta: dict[str, Any] | None = None,
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Write one episode's per-query log (``progress-monitor replay`` reads it) and return its path.
+
+    Args:
+        path: the JSONL file (written atomically by :class:`progress_monitor.RolloutLogWriter`).
+        episode_id: the episode id in the log.
+        instruction: the task instruction.
+        result: the :class:`~spr_reference.sim.EpisodeResult`.
+        meta: stored in the log header.
+        extra: stored with the episode's outcome.
+    """
+    from progress_monitor import RolloutLogWriter
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with RolloutLogWriter(path, meta=meta or {}) as log:
+        for i, q in enumerate(result.queries):
+            log.write_query(
+                episode_id,
+                instruction,
+                query=i,
+                env_step=q.step,
+                answer=_answer_text(q),
+                plan=q.plan,
+                decision=q.decision,
+                instruction=q.instruction,
+            )
+        log.end_episode(
+            episode_id, success=result.success, length=result.steps, task=instruction, **(extra or {})
+        )
+    return path
+
+
+def run_job(job: EpisodeJob) -> dict[str, Any]:
+    """Run one episode; never raises for an episode failure (returns a ``crashed`` record instead)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    record: dict[str, Any] = {"job_id": job.job_id, **asdict(job), "status": "crashed", "error": None}
+    start = time.perf_counter()
+    try:
+        from spr_reference.eval.policies import resolve_policy
+        from spr_reference.eval.suites import suite_setup
+        from spr_reference.sim import run_episode
+
+        setup = suite_setup(job.suite, job.task, episode=job.episode, seed=job.seed)
+        spec = resolve_policy(job.policy, setup.task, checkpoints=job.checkpoints)
+        record["resolved"] = spec.resolved
+        record["model_key"] = spec.model_key
+        record["monitored"] = spec.monitor_mode is not None
+        env = _env(setup.task, job.image_size)
+        env.set_perturbations(setup.perturbations)
+        key = (spec.model_key, setup.task)
+        if key not in _POLICIES or spec.kind == "expert":
+            _POLICIES[key] = spec.build_policy(env)
+        policy = _POLICIES[key]
+        init_state = job.episode % env.num_init_states
+        record["init_state"] = init_state
+        result = run_episode(
+            env,
+            policy,
+            spec.build_monitor(job.preset),
+            max_steps=job.max_steps,
+            init_state=init_state,
+            render=spec.kind != "expert",
+            faults=setup.faults,
+            seed=job.seed,
+        )
+        rewind_steps = [q.step for q in result.queries if getattr(q.decision, "rewind_started", False)]
+        record.update(
+            status="ok",
+            success=result.success,
+            steps=result.steps,
+            success_step=result.success_step,
+            rewinds=max(result.rewinds, len(rewind_steps)),
+            anomalies=len(result.anomalies),
+            rewind_steps=rewind_steps,
+            recovered=bool(result.success and rewind_steps and result.success_step > rewind_steps[0]),
+            faults=[list(f) for f in result.faults],
+            queries=len(result.queries),
+            policy_time=result.policy_time,
+            instruction=env.instruction,
+            log=str(job.log_path),
+        )
+        keys = ("suite", "policy", "rewinds", "success_step", "faults", "init_state", "seed")
+        write_episode_log(
+            job.log_path,
+            job.job_id,
+            env.instruction,
+            result,
+            meta={"job": asdict(job), "resolved": spec.resolved},
+            extra={k: record[k] for k in keys},
+        )
+    except Exception as err:
+        record.update(
+            status="crashed", error=f"{type(err).__name__}: {err}", traceback=traceback.format_exc()
+        )
+    record["wall_time"] = time.perf_counter() - start
+    return record

@@ -1,0 +1,217 @@
+"""Named policy specs for the evaluation, resolved to factories.
+
+A policy name is a base name and optional ``+`` modifiers:
+
+==============  ===========================================================================
+base name       what runs
+==============  ===========================================================================
+``expert``      the scripted SPR expert (privileged state), with the monitor (rewind)
+``spr``         the full SPR checkpoint ``<task>.safetensors``, with the monitor (rewind)
+``no-rewind``   a checkpoint trained without rewind data, ``<task>-no_rewind.safetensors``,
+                without the monitor; when that file does not exist, the *full* checkpoint
+                without the monitor (``resolved`` in the results says which was used)
+``baseline``    the MolmoAct-style baseline checkpoint ``<task>-baseline.safetensors``,
+                without the monitor
+==============  ===========================================================================
+
+Modifiers: ``+monitor`` (monitor in rewind mode), ``+no-monitor``, ``+reverse-replay`` (monitor
+in ``reverse_replay`` mode: the model-free recovery for policies never trained to rewind).
+For example ``baseline+reverse-replay`` or ``expert+no-monitor``.
+
+Checkpoints are looked up in a folder (default: the package's shipped checkpoints,
+``spr_reference/model/checkpoints/``). A missing one raises :class:`PolicyUnavailableError`,
+whose message names the file and the commands that make it.
+
+Example:
+    >>> spec = resolve_policy("baseline+reverse-replay", "lift", checkpoints="ckpts")
+    >>> spec.monitor_mode, spec.kind
+    ('reverse_replay', 'checkpoint')
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final, Literal
+
+from progress_monitor import MonitorConfig, ProgressMonitor, RewindConfig
+from progress_monitor.presets import preset_config
+
+__all__ = [
+    "BASE_POLICIES",
+    "MODIFIERS",
+    "PolicySpec",
+    "PolicyUnavailableError",
+    "default_checkpoint_dir",
+    "resolve_policy",
+]
+
+MonitorMode = Literal["instruction", "reverse_replay"]
+
+BASE_POLICIES: Final[dict[str, tuple[str | None, MonitorMode | None]]] = {
+    "expert": (None, "instruction"),
+    "spr": ("full", "instruction"),
+    "no-rewind": ("no_rewind", None),
+    "baseline": ("baseline", None),
+}
+"""Base name -> (checkpoint variant or ``None`` for the expert, default monitor mode)."""
+
+MODIFIERS: Final[dict[str, MonitorMode | None]] = {
+    "monitor": "instruction",
+    "no-monitor": None,
+    "reverse-replay": "reverse_replay",
+}
+"""``+modifier`` -> the monitor mode it sets (``None``: no monitor)."""
+
+_SUFFIX: Final = {"full": "", "no_rewind": "-no_rewind", "baseline": "-baseline"}
+
+
+class PolicyUnavailableError(LookupError):
+    """A policy cannot be built: unknown name, or a missing checkpoint (the message says how to make it)."""
+
+    def __str__(self) -> str:  # LookupError would repr() the message
+        return str(self.args[0])
+
+
+def default_checkpoint_dir() -> Path:
+    """The folder of the checkpoints shipped in the package."""
+    return Path(__file__).resolve().parent.parent / "model" / "checkpoints"
+
+
+def _training_recipe(task: str, variant: str, path: Path) -> str:
+    safe = task.replace("/", "_")
+    return (
+        f"make it with: spr collect --task {task} --episodes 40 --image-size 128 --out demos/{safe}.hdf5 && "
+        f"spr curate demos/{safe}.hdf5 records/{safe} && "
+        f"spr train --data records/{safe} --config src/spr_reference/model/configs/lift.json "
+        f"--variant {variant} --out runs/{safe}-{variant} && "
+        f"cp runs/{safe}-{variant}/model.safetensors {path} "
+        f"(or pass --checkpoints DIR holding it; see docs/model.md)"
+    )
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A resolved policy: what to build and how to monitor it.
+
+    Attributes:
+        name: the name asked for (``"spr"``, ``"baseline+reverse-replay"``...).
+        task: the task it runs on.
+        kind: ``"expert"`` or ``"checkpoint"``.
+        checkpoint: the checkpoint file (``None`` for the expert).
+        variant: the training variant the checkpoint should have (``full``, ``no_rewind``, ``baseline``).
+        monitor_mode: ``"instruction"`` (SPR rewind), ``"reverse_replay"`` or ``None`` (no monitor).
+        resolved: a human-readable line saying what was actually used.
+    """
+
+    name: str
+    task: str
+    kind: Literal["expert", "checkpoint"]
+    checkpoint: Path | None
+    variant: str | None
+    monitor_mode: MonitorMode | None
+    resolved: str
+
+    @property
+    def model_key(self) -> str:
+        """Identifies the underlying policy (same key = same actions given the same observations)."""
+        return "expert" if self.checkpoint is None else str(self.checkpoint)
+
+    def build_policy(self, env: Any, *, chunk: int = 8) -> Any:
+        """Build the policy for ``env`` (the expert needs it; a checkpoint loads with one torch thread)."""
+        if self.kind == "expert":
+            from spr_reference.sim import ExpertConfig, ScriptedExpert
+
+            return ScriptedExpert(env, ExpertConfig(chunk_size=chunk))
+        from spr_reference.model import SPRPolicy
+
+        return SPRPolicy.from_checkpoint(self.checkpoint, threads=1)
+
+    def monitor_config(self, preset: str = "paper") -> MonitorConfig | None:
+        """The monitor config (``preset`` with this spec's rewind mode), or ``None`` without a monitor."""
+        if self.monitor_mode is None:
+            return None
+        base = preset_config(preset)
+        rewind = RewindConfig.model_validate({**base.rewind.model_dump(), "mode": self.monitor_mode})
+        config: MonitorConfig = MonitorConfig.model_validate(
+            {**base.model_dump(), "rewind": rewind.model_dump()}
+        )
+        return config
+
+    def build_monitor(self, preset: str = "paper") -> ProgressMonitor | None:
+        """A fresh monitor, or ``None``."""
+        config = self.monitor_config(preset)
+        return None if config is None else ProgressMonitor(config)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready description."""
+        return {
+            "name": self.name,
+            "task": self.task,
+            "kind": self.kind,
+            "checkpoint": None if self.checkpoint is None else str(self.checkpoint),
+            "variant": self.variant,
+            "monitor_mode": self.monitor_mode,
+            "resolved": self.resolved,
+        }
+
+
+def _checkpoint_name(task: str, variant: str) -> str:
+    return f"{task.replace('/', '_')}{_SUFFIX[variant]}.safetensors"
+
+
+def resolve_policy(name: str, task: str, *, checkpoints: str | Path | None = None) -> PolicySpec:
+    """Resolve a policy name for ``task``.
+
+    Args:
+        name: ``<base>[+<modifier>...]`` (see the module docstring).
+        task: the task name (``lift``, ``libero_object/3``...); checkpoints are per task.
+        checkpoints: the folder holding ``<task>[-<variant>].safetensors`` (default: shipped ones).
+
+    Raises:
+        PolicyUnavailableError: unknown base name or modifier (the message lists the valid
+            ones), or the checkpoint is missing (the message names the file and how to make it).
+    """
+    base, *mods = name.strip().split("+")
+    if base not in BASE_POLICIES:
+        raise PolicyUnavailableError(
+            f"unknown policy {base!r} in {name!r}; valid base names: {', '.join(sorted(BASE_POLICIES))}"
+        )
+    variant, mode = BASE_POLICIES[base]
+    for mod in mods:
+        if mod not in MODIFIERS:
+            raise PolicyUnavailableError(
+                f"unknown policy modifier {mod!r} in {name!r}; "
+                f"valid modifiers: {', '.join(sorted(MODIFIERS))}"
+            )
+        mode = MODIFIERS[mod]
+    monitor = {
+        "instruction": "monitor (rewind)",
+        "reverse_replay": "monitor (reverse replay)",
+        None: "no monitor",
+    }[mode]
+    if variant is None:
+        return PolicySpec(name, task, "expert", None, None, mode, f"scripted expert, {monitor}")
+    folder = Path(checkpoints) if checkpoints is not None else default_checkpoint_dir()
+    path = folder / _checkpoint_name(task, variant)
+    if path.is_file():
+        return PolicySpec(
+            name, task, "checkpoint", path, variant, mode, f"{variant} checkpoint {path.name}, {monitor}"
+        )
+    if variant == "no_rewind":
+        full = folder / _checkpoint_name(task, "full")
+        if full.is_file():
+            return PolicySpec(
+                name,
+                task,
+                "checkpoint",
+                full,
+                "full",
+                mode,
+                f"full checkpoint {full.name} (no {path.name} found), {monitor}",
+            )
+    fallback = f" (nor {_checkpoint_name(task, 'full')} to fall back on)" if variant == "no_rewind" else ""
+    raise PolicyUnavailableError(
+        f"policy {name!r} on task {task!r} needs the {variant} checkpoint {path}, "
+        f"which does not exist{fallback}; " + _training_recipe(task, variant, path)
+    )

@@ -1,0 +1,196 @@
+"""``evaluate``: plan every (task, suite, policy, episode) job, run what is missing, write the report.
+
+Results go to ``<out>/episodes.jsonl``, one line per finished episode, appended and flushed as
+each finishes; a rerun with the same ``out`` skips every job already recorded there (resume).
+Crashed episodes are recorded too (``status="crashed"`` with the error); ``retry_crashed=True``
+runs them again (the newest record of a job wins).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from spr_reference.eval.backends import run_jobs
+from spr_reference.eval.episode import EpisodeJob, episode_seed
+from spr_reference.eval.policies import PolicyUnavailableError, resolve_policy
+from spr_reference.eval.suites import SuiteNotApplicable, expand_tasks, suite_setup, validate_suite
+
+__all__ = ["EvalConfig", "evaluate", "load_records", "plan_jobs"]
+
+_log = logging.getLogger("spr.eval")
+
+
+@dataclass
+class EvalConfig:
+    """What to evaluate.
+
+    Attributes:
+        tasks: task names; a LIBERO suite name means all its tasks.
+        suites: suite names (see :mod:`spr_reference.eval.suites`).
+        policies: policy names (see :mod:`spr_reference.eval.policies`).
+        episodes: episodes per (task, suite, policy); episode ``i`` uses initial state ``i mod 50``.
+        out: the output folder.
+        seed: the run seed (perturbation and fault seeds derive from it).
+        max_steps: the step limit (``None``: the task's usual limit times ``steps_factor``).
+        steps_factor: multiplies the task's limit when ``max_steps`` is ``None`` (SPR used 2).
+        image_size: the policy camera resolution.
+        checkpoints: the checkpoint folder (``None``: the shipped ones).
+        preset: the monitor preset.
+        backend: ``process``, ``serial`` or ``ray``; ``workers``: parallel workers.
+        skip_unavailable: record unavailable (policy, task) cells as skipped instead of failing.
+        retry_crashed: rerun episodes recorded as crashed.
+    """
+
+    tasks: Sequence[str]
+    suites: Sequence[str] = ("nominal",)
+    policies: Sequence[str] = ("spr",)
+    episodes: int = 50
+    out: Path = Path("results")
+    seed: int = 0
+    max_steps: int | None = None
+    steps_factor: float = 1.0
+    image_size: int = 128
+    checkpoints: str | None = None
+    preset: str = "paper"
+    backend: str = "process"
+    workers: int = 2
+    ray_address: str | None = None
+    skip_unavailable: bool = False
+    retry_crashed: bool = False
+    progress: bool = True
+    skipped: list[str] = field(default_factory=list)
+
+
+def load_records(out: str | Path) -> list[dict[str, Any]]:
+    """The newest record of each job in ``<out>/episodes.jsonl`` (a torn last line is ignored)."""
+    path = Path(out) / "episodes.jsonl"
+    records: dict[str, dict[str, Any]] = {}
+    if path.is_file():
+        for line in path.read_text(encoding="utf-8").splitlines():
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # an interrupted write
+            records[record["job_id"]] = record
+    return list(records.values())
+
+
+def _drop_torn_tail(path: Path) -> None:
+    """Cut a last line left half-written by an interrupted run, so appends start on a fresh line."""
+    if not path.is_file():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with open(path, "r+b") as f:
+            f.truncate(data.rfind(b"\n") + 1)
+
+
+def plan_jobs(config: EvalConfig) -> list[EpisodeJob]:
+    """Every job of the run, in a fixed order (episode 0 of every cell, then episode 1...).
+
+    Raises:
+        PolicyUnavailableError: a policy cannot be built for a task (unless ``skip_unavailable``).
+        ValueError: an unknown suite.
+    """
+    from spr_reference.sim import get_task
+
+    if config.episodes < 1:
+        raise ValueError(f"episodes must be >= 1, actual value: {config.episodes}")
+    for suite in config.suites:
+        validate_suite(suite)
+    jobs = []
+    unavailable: set[tuple[str, str]] = set()
+    for task in expand_tasks(list(config.tasks)):
+        for suite in config.suites:
+            try:
+                setup_task = suite_setup(suite, task, episode=0, seed=0).task
+                spec = get_task(setup_task)
+            except (SuiteNotApplicable, KeyError) as err:
+                config.skipped.append(f"{task} x {suite}: {err}")
+                continue
+            limit = config.max_steps or round(spec.max_steps * config.steps_factor)
+            for policy in config.policies:
+                try:
+                    resolve_policy(policy, setup_task, checkpoints=config.checkpoints)
+                except PolicyUnavailableError as err:
+                    if not config.skip_unavailable:
+                        raise
+                    if (policy, setup_task) not in unavailable:
+                        unavailable.add((policy, setup_task))
+                        config.skipped.append(f"{setup_task} x {policy} (every suite): {err}")
+                    continue
+                for episode in range(config.episodes):
+                    jobs.append(
+                        EpisodeJob(
+                            task=task,
+                            suite=suite,
+                            policy=policy,
+                            episode=episode,
+                            seed=episode_seed(config.seed, task, suite, episode),
+                            max_steps=limit,
+                            image_size=config.image_size,
+                            checkpoints=config.checkpoints,
+                            preset=config.preset,
+                            log_dir=str(Path(config.out) / "logs"),
+                        )
+                    )
+    # episode-major order: an interrupted run leaves every cell with the same first episodes
+    jobs.sort(key=lambda j: j.episode)
+    return jobs
+
+
+def evaluate(config: EvalConfig, *, command: str | None = None, report_only: bool = False) -> dict[str, Path]:
+    """Run the evaluation (resuming) and write the report; returns the report's paths.
+
+    Args:
+        config: what to run.
+        command: the command line, written into the report.
+        report_only: run nothing; write the report from the episodes already recorded in ``out``.
+    """
+    from tqdm import tqdm
+
+    from spr_reference.eval.report import write_report
+
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = plan_jobs(config)
+    if report_only:
+        wanted = {j.job_id for j in jobs}
+        return write_report([r for r in load_records(out) if r["job_id"] in wanted], out, command=command)
+    done = {r["job_id"] for r in load_records(out) if r.get("status") == "ok" or not config.retry_crashed}
+    todo = [j for j in jobs if j.job_id not in done]
+    _log.info(
+        "%d jobs planned, %d already recorded in %s, %d to run",
+        len(jobs),
+        len(jobs) - len(todo),
+        out,
+        len(todo),
+    )
+    for line in config.skipped:
+        _log.warning("skipped %s", line)
+    bar = tqdm(total=len(todo), desc="eval", unit="ep", disable=not config.progress)
+    wins = crashed = 0
+    _drop_torn_tail(out / "episodes.jsonl")
+    with open(out / "episodes.jsonl", "a", encoding="utf-8") as sink:
+        for record in run_jobs(
+            todo, backend=config.backend, workers=config.workers, ray_address=config.ray_address
+        ):
+            sink.write(json.dumps(record, default=str) + "\n")
+            sink.flush()
+            wins += bool(record.get("success"))
+            crashed += record.get("status") != "ok"
+            bar.update(1)
+            bar.set_postfix(success=wins, crashed=crashed)
+    bar.close()
+    wanted = {j.job_id for j in jobs}
+    records = [r for r in load_records(out) if r["job_id"] in wanted]
+    paths = write_report(records, out, command=command)
+    if config.skipped:
+        with open(paths["markdown"], "a", encoding="utf-8") as f:
+            f.write("\n## Not run\n\n" + "\n".join(f"- {line}" for line in config.skipped) + "\n")
+    return paths

@@ -1,0 +1,58 @@
+"""Write an annotated GIF (or MP4) of an episode with imageio.
+
+Frames are :func:`~spr_reference.viz.annotate.annotate_frame` renderings of each captured frame.
+``.gif`` needs only imageio (and Pillow, which it installs); ``.mp4`` also needs ``imageio-ffmpeg``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from spr_reference.viz.annotate import annotate_frame
+from spr_reference.viz.timeline import FrameCapture, episode_frames
+
+__all__ = ["annotated_frames", "save_video"]
+
+
+def annotated_frames(result: Any, capture: FrameCapture, *, width: int = 384) -> list[NDArray[np.uint8]]:
+    """The annotated frames of an episode, in step order."""
+    return [annotate_frame(image, info, width=width) for image, info in episode_frames(result, capture)]
+
+
+def save_video(
+    result: Any, capture: FrameCapture, path: str | Path, *, fps: float = 8.0, width: int = 384
+) -> Path:
+    """Write the annotated episode to ``path`` (``.gif`` or ``.mp4``) and return it.
+
+    Raises:
+        ValueError: no frames were captured, or the suffix is neither ``.gif`` nor ``.mp4``.
+        ImportError: ``.mp4`` without imageio-ffmpeg (the message says what to install).
+    """
+    try:
+        import imageio.v2 as imageio
+    except ImportError:
+        raise ImportError(
+            "videos need imageio: pip install progress-monitor[viz]  (or pip install imageio)"
+        ) from None
+    path = Path(path)
+    frames: list[Any] = annotated_frames(result, capture, width=width)
+    if not frames:
+        raise ValueError("no frames were captured: pass the FrameCapture as a hook to run_episode")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".gif":
+        imageio.mimsave(path, frames, duration=1000.0 / fps, loop=0)
+    elif path.suffix == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise ImportError(
+                "MP4 needs imageio-ffmpeg: pip install imageio-ffmpeg (or write a .gif)"
+            ) from None
+        imageio.mimsave(path, frames, fps=fps)
+    else:
+        raise ValueError(f"video suffix must be .gif or .mp4, actual value: {path.suffix!r}")
+    return path

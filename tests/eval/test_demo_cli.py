@@ -1,0 +1,65 @@
+"""``spr demo`` end to end, and the ``spr eval`` command line."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from spr_reference.cli import main
+
+
+@pytest.mark.sim
+@pytest.mark.slow
+def test_demo_detects_the_drop_rewinds_and_recovers(tmp_path: Path) -> None:
+    pytest.importorskip("rerun")
+    from progress_monitor import iter_episodes
+    from spr_reference.demo import run_demo
+
+    report = run_demo(tmp_path, compare=False, every=4)
+    run = report["with_monitor"]
+    assert run["rewinds"] >= 1
+    assert any("count_regression fired" in e for e in run["events"])
+    assert any("fault drop_object fired" in e for e in run["events"])
+    assert run["success"], run["events"]
+    assert "return to initial position" in run["instructions"]
+    for name in ("demo.rrd", "demo.gif", "demo_log.jsonl", "frame_rewind.png", "report.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert json.loads((tmp_path / "report.json").read_text())["policy"] == report["policy"]
+    (episode,) = iter_episodes([tmp_path / "demo_log.jsonl"])
+    assert episode.success is True
+
+
+def test_eval_cli_rejects_an_unknown_policy(caplog: pytest.LogCaptureFixture, tmp_path: Path) -> None:
+    pytest.importorskip("robosuite")
+    code = main(["eval", "--tasks", "lift", "--policies", "gpt", "--episodes", "1", "--out", str(tmp_path)])
+    assert code == 2
+    assert "unknown policy 'gpt'" in caplog.text
+
+
+def test_eval_cli_names_a_missing_checkpoint(caplog: pytest.LogCaptureFixture, tmp_path: Path) -> None:
+    pytest.importorskip("robosuite")
+    code = main(
+        [
+            "eval",
+            "--tasks",
+            "lift",
+            "--policies",
+            "baseline",
+            "--checkpoints",
+            str(tmp_path),
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 2
+    err = caplog.text
+    assert "lift-baseline.safetensors, which does not exist" in err and "spr train" in err
+
+
+def test_demo_and_eval_are_registered(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    assert "eval" in out and "demo" in out

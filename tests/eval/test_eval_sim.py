@@ -1,0 +1,126 @@
+"""Closed-loop evaluation on lift: report files, replayable logs, resume, crashes, backends."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from spr_reference.eval import EvalConfig, evaluate, load_records, plan_jobs, run_job, run_jobs
+
+pytestmark = pytest.mark.sim
+
+
+def _config(out: Path, **kw: object) -> EvalConfig:
+    base = dict(
+        tasks=["lift"],
+        suites=["nominal", "drop"],
+        policies=["expert", "expert+no-monitor"],
+        episodes=1,
+        out=out,
+        max_steps=60,
+        image_size=64,
+        backend="serial",
+        progress=False,
+    )
+    base.update(kw)
+    return EvalConfig(**base)
+
+
+def test_eval_writes_the_report_and_replayable_logs_and_resumes(tmp_path: Path) -> None:
+    from progress_monitor import iter_episodes
+
+    paths = evaluate(_config(tmp_path))
+    records = load_records(tmp_path)
+    assert len(records) == 4 and all(r["status"] == "ok" for r in records)
+    assert {p.name for p in paths.values()} == {
+        "results.md",
+        "results.csv",
+        "results.json",
+        "success_vs_length.png",
+    }
+    episodes = list(iter_episodes(sorted((tmp_path / "logs").glob("*.jsonl"))))
+    assert len(episodes) == 4
+    assert all(e.success is not None and len(e.queries) > 0 for e in episodes)
+    # same seed, same initial state: the pair differs only by the monitor
+    seeds = {(r["suite"], r["episode"]): set() for r in records}
+    for r in records:
+        seeds[(r["suite"], r["episode"])].add((r["seed"], r["init_state"]))
+    assert all(len(v) == 1 for v in seeds.values())
+    # resume: a second run with one more episode runs only the new ones
+    lines = (tmp_path / "episodes.jsonl").read_text().splitlines()
+    evaluate(_config(tmp_path, episodes=2))
+    new = (tmp_path / "episodes.jsonl").read_text().splitlines()
+    assert new[: len(lines)] == lines and len(new) == len(lines) + 4
+    assert "| lift | drop | expert | " in paths["markdown"].read_text()
+
+
+def test_a_torn_last_line_is_ignored_and_the_episode_rerun(tmp_path: Path) -> None:
+    config = _config(tmp_path, suites=["nominal"], policies=["expert"])
+    evaluate(config)
+    sink = tmp_path / "episodes.jsonl"
+    sink.write_text(sink.read_text() + '{"job_id": "lift|nominal|expert|0001", "sta')
+    assert len(load_records(tmp_path)) == 1
+    evaluate(_config(tmp_path, suites=["nominal"], policies=["expert"], episodes=2))
+    assert len(load_records(tmp_path)) == 2
+
+
+def test_a_crashed_episode_is_recorded_with_its_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import spr_reference.sim as sim
+
+    def boom(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("simulated crash")
+
+    monkeypatch.setattr(sim, "run_episode", boom)
+    (job,) = plan_jobs(_config(tmp_path, suites=["nominal"], policies=["expert"]))
+    record = run_job(job)
+    assert record["status"] == "crashed"
+    assert record["error"] == "RuntimeError: simulated crash"
+    assert "Traceback" in record["traceback"]
+    paths = evaluate(_config(tmp_path, suites=["nominal"], policies=["expert"]))
+    assert json.loads(paths["json"].read_text())["crashed"][0]["error"] == "RuntimeError: simulated crash"
+    monkeypatch.undo()
+    evaluate(_config(tmp_path, suites=["nominal"], policies=["expert"]))  # crashed ones stay recorded
+    assert load_records(tmp_path)[0]["status"] == "crashed"
+    evaluate(_config(tmp_path, suites=["nominal"], policies=["expert"], retry_crashed=True))
+    assert load_records(tmp_path)[0]["status"] == "ok"
+
+
+def test_process_pool_runs_episodes_in_spawned_workers(tmp_path: Path) -> None:
+    jobs = plan_jobs(_config(tmp_path, suites=["nominal"], policies=["expert", "expert+no-monitor"]))
+    records = list(run_jobs(jobs, backend="process", workers=2))
+    assert sorted(r["job_id"] for r in records) == sorted(j.job_id for j in jobs)
+    assert all(r["status"] == "ok" for r in records)
+
+
+def test_ray_backend_in_local_mode(tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    jobs = plan_jobs(_config(tmp_path, suites=["nominal"], policies=["expert"]))
+    try:
+        records = list(run_jobs(jobs, backend="ray", workers=1))
+    finally:
+        ray.shutdown()
+    assert [r["status"] for r in records] == ["ok"]
+
+
+def test_the_shipped_checkpoint_runs_with_the_monitor(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    from spr_reference.eval.policies import default_checkpoint_dir
+
+    if not (default_checkpoint_dir() / "lift.safetensors").is_file():
+        pytest.skip("no shipped lift checkpoint")
+    (job,) = plan_jobs(_config(tmp_path, suites=["nominal"], policies=["spr"], max_steps=24))
+    record = run_job(job)
+    assert record["status"] == "ok", record.get("error")
+    assert record["monitored"] and record["queries"] == 3
+
+
+def test_a_libero_suite_name_means_all_its_tasks() -> None:
+    from spr_reference.eval.suites import expand_tasks
+
+    assert expand_tasks("lift,libero_object") == ["lift", *(f"libero_object/{i}" for i in range(10))]
+    with pytest.raises(KeyError, match="unknown task or suite 'libero_nothing'; use lift, stack"):
+        expand_tasks("libero_nothing")

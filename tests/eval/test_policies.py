@@ -1,0 +1,73 @@
+"""Policy names -> specs: base names, modifiers, checkpoint lookup and the missing-checkpoint error."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from spr_reference.eval.policies import PolicyUnavailableError, resolve_policy
+
+
+@pytest.fixture
+def ckpts(tmp_path: Path) -> Path:
+    (tmp_path / "lift.safetensors").write_bytes(b"")
+    (tmp_path / "lift-baseline.safetensors").write_bytes(b"")
+    return tmp_path
+
+
+@pytest.mark.parametrize(
+    ("name", "kind", "file", "mode"),
+    [
+        ("expert", "expert", None, "instruction"),
+        ("expert+no-monitor", "expert", None, None),
+        ("spr", "checkpoint", "lift.safetensors", "instruction"),
+        ("spr+reverse-replay", "checkpoint", "lift.safetensors", "reverse_replay"),
+        ("no-rewind", "checkpoint", "lift.safetensors", None),
+        ("baseline", "checkpoint", "lift-baseline.safetensors", None),
+        ("baseline+reverse-replay", "checkpoint", "lift-baseline.safetensors", "reverse_replay"),
+        ("baseline+monitor", "checkpoint", "lift-baseline.safetensors", "instruction"),
+    ],
+)
+def test_names_resolve(ckpts: Path, name: str, kind: str, file: str | None, mode: str | None) -> None:
+    spec = resolve_policy(name, "lift", checkpoints=ckpts)
+    assert spec.kind == kind
+    assert (spec.checkpoint.name if spec.checkpoint else None) == file
+    assert spec.monitor_mode == mode
+
+
+def test_no_rewind_falls_back_to_the_full_checkpoint_and_says_so(ckpts: Path) -> None:
+    spec = resolve_policy("no-rewind", "lift", checkpoints=ckpts)
+    assert spec.variant == "full"
+    assert "no lift-no_rewind.safetensors found" in spec.resolved
+    (ckpts / "lift-no_rewind.safetensors").write_bytes(b"")
+    assert resolve_policy("no-rewind", "lift", checkpoints=ckpts).variant == "no_rewind"
+
+
+def test_missing_checkpoint_names_the_file_and_how_to_make_it(tmp_path: Path) -> None:
+    with pytest.raises(PolicyUnavailableError) as info:
+        resolve_policy("baseline", "libero_object/3", checkpoints=tmp_path)
+    text = str(info.value)
+    assert str(tmp_path / "libero_object_3-baseline.safetensors") in text
+    assert "spr collect --task libero_object/3" in text
+    assert "--variant baseline" in text
+
+
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [
+        ("gpt", "unknown policy 'gpt' in 'gpt'; valid base names: baseline, expert, no-rewind, spr"),
+        ("spr+fast", "unknown policy modifier 'fast' in 'spr+fast'; valid modifiers: monitor, no-monitor"),
+    ],
+)
+def test_unknown_names_list_the_valid_ones(ckpts: Path, name: str, message: str) -> None:
+    with pytest.raises(PolicyUnavailableError, match=re.escape(message)):
+        resolve_policy(name, "lift", checkpoints=ckpts)
+
+
+def test_monitor_config_carries_the_mode_and_the_preset(ckpts: Path) -> None:
+    config = resolve_policy("spr+reverse-replay", "lift", checkpoints=ckpts).monitor_config("sprvla")
+    assert config.rewind.mode == "reverse_replay"
+    assert config.stagnation.enabled is False  # the sprvla preset
+    assert resolve_policy("baseline", "lift", checkpoints=ckpts).build_monitor() is None

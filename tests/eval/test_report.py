@@ -1,0 +1,66 @@
+"""The report files: Markdown, CSV, JSON and the success-vs-length plot."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from spr_reference.eval.report import write_report
+
+pytest.importorskip("matplotlib")
+
+
+def _records() -> list[dict]:
+    out = []
+    for policy, monitored in (("spr", True), ("no-rewind", False)):
+        for suite in ("nominal", "drop"):
+            for ep in range(3):
+                win = not (suite == "drop" and ep == 0 and not monitored)
+                out.append(
+                    {
+                        "job_id": f"lift|{suite}|{policy}|{ep}",
+                        "task": "lift",
+                        "suite": suite,
+                        "policy": policy,
+                        "episode": ep,
+                        "status": "ok",
+                        "success": win,
+                        "success_step": 50 + ep if win else None,
+                        "max_steps": 150,
+                        "rewinds": int(monitored and suite == "drop" and ep == 0),
+                        "recovered": monitored and suite == "drop" and ep == 0,
+                        "monitored": monitored,
+                        "model_key": "lift.safetensors",
+                        "resolved": policy,
+                    }
+                )
+    out.append(
+        {
+            "job_id": "lift|drop|spr|3",
+            "task": "lift",
+            "suite": "drop",
+            "policy": "spr",
+            "episode": 3,
+            "status": "crashed",
+            "error": "RuntimeError: boom",
+        }
+    )
+    return out
+
+
+def test_report_files(tmp_path: Path) -> None:
+    paths = write_report(_records(), tmp_path, command="spr eval --tasks lift")
+    text = paths["markdown"].read_text()
+    assert "Command: `spr eval --tasks lift`" in text
+    assert "| lift | drop | no-rewind | 66.7 |" in text
+    assert "| drop | spr | 3 | 0.33 | 1 | 1 | 3 | 0 | 1 | 0 |" in text  # rescued by the rewind
+    assert "`lift|drop|spr|3`: RuntimeError: boom" in text
+    rows = list(csv.DictReader(paths["csv"].open()))
+    assert {r["policy"] for r in rows} == {"spr", "no-rewind"}
+    summary = json.loads(paths["json"].read_text())
+    assert summary["crashed"] == [{"job_id": "lift|drop|spr|3", "error": "RuntimeError: boom"}]
+    assert summary["success_vs_length"]["limits"][-1] == 150
+    assert paths["plot"].read_bytes()[:4] == b"\x89PNG"

@@ -1,0 +1,135 @@
+"""Annotated frames, the GIF and the rerun recording, from a hand-made episode (no simulator)."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from progress_monitor import Plan, Point, ProgressMonitor, Subtask
+from spr_reference.viz.annotate import COLORS, FrameInfo, annotate_frame, draw_disc, draw_polyline
+from spr_reference.viz.timeline import FrameCapture, episode_events, episode_frames
+
+pytest.importorskip("PIL")
+
+
+def _plan(count: int) -> Plan:
+    subtasks = (Subtask("pick up the red cube", Point(128, 160)), Subtask("lift it up", Point(128, 120)))
+    return Plan(count=count, subtasks=subtasks[-count:], trajectory=(Point(100, 40), Point(128, 160)))
+
+
+def _episode() -> tuple[SimpleNamespace, FrameCapture]:
+    """Counts 2,1,1,2,2 -> the paper preset rewinds at query 4 (3 rewind queries), then success."""
+    monitor = ProgressMonitor.from_preset("paper")
+    monitor.reset("pick up the red cube")
+    queries, instruction = [], "pick up the red cube"
+    capture = FrameCapture()
+    for i, count in enumerate([2, 1, 1, 2, 2, 2, 2, 2, 1]):
+        plan = _plan(count)
+        decision = monitor.step(plan)
+        queries.append(
+            SimpleNamespace(
+                step=8 * i,
+                instruction=instruction,
+                answer=plan,
+                plan=plan,
+                decision=decision,
+                true_grip_pixel=Point(100, 40),
+            )
+        )
+        instruction = decision.instruction
+        obs = SimpleNamespace(
+            step=8 * i,
+            image=np.full((64, 64, 3), 8 * i, np.uint8),
+            grip_pixel=SimpleNamespace(grid=Point(100, 40)),
+        )
+        capture(None, obs, None)
+    result = SimpleNamespace(queries=tuple(queries), faults=(("drop_object", 20),), success_step=70, steps=70)
+    return result, capture
+
+
+def test_draw_disc_and_polyline_colour_the_right_pixels() -> None:
+    img = np.zeros((20, 20, 3), np.uint8)
+    draw_disc(img, 10, 5, 2, (255, 0, 0))
+    assert tuple(img[5, 10]) == (255, 0, 0)
+    assert tuple(img[5, 13]) == (0, 0, 0)
+    draw_disc(img, -5, -5, 2, (1, 1, 1))  # off-image: nothing, no error
+    draw_polyline(img, [(0, 19), (19, 19)], (0, 255, 0), width=0.6)
+    assert all(tuple(img[19, x]) == (0, 255, 0) for x in range(20))
+
+
+def test_annotated_frames_have_a_fixed_size_and_show_the_plan() -> None:
+    image = np.zeros((128, 128, 3), np.uint8)
+    bare = annotate_frame(image, FrameInfo(step=0, instruction="x"))
+    full = annotate_frame(
+        image,
+        FrameInfo(
+            step=9,
+            instruction="return to initial position",
+            count=2,
+            subtasks=((128, 128, "a"),),
+            trajectory=((0, 0), (128, 128)),
+            grip=(64, 64),
+            status="rewind",
+            events=("e1", "e2", "e3"),
+        ),
+    )
+    assert bare.shape == full.shape == (full.shape[0], 384, 3)
+    assert tuple(full[192, 192]) == COLORS["subtask"]  # the subtask point at the image centre
+    assert tuple(full[-1, -1]) == COLORS["rewind"]  # the status bar
+
+
+def test_timeline_pairs_frames_with_plans_and_events() -> None:
+    result, capture = _episode()
+    kinds = [e.kind for e in episode_events(result)]
+    assert kinds.count("anomaly") == 1
+    assert kinds.count("rewind_start") == kinds.count("rewind_end") == 1
+    assert "fault" in kinds and kinds[-1] == "success"
+    frames = episode_frames(result, capture)
+    assert [info.step for _, info in frames] == sorted(capture.frames)
+    statuses = [info.status for _, info in frames]
+    assert "rewind" in statuses
+    assert frames[0][1].count == 2 and frames[1][1].count == 1
+
+
+def test_gif_is_written_with_one_frame_per_capture(tmp_path: Path) -> None:
+    imageio = pytest.importorskip("imageio.v2")
+    from spr_reference.viz.video import save_video
+
+    result, capture = _episode()
+    path = save_video(result, capture, tmp_path / "ep.gif")
+    frames = imageio.mimread(path)
+    assert len(frames) == len(capture.frames)
+    with pytest.raises(
+        ValueError, match=re.escape("video suffix must be .gif or .mp4, actual value: '.avi'")
+    ):
+        save_video(result, capture, tmp_path / "ep.avi")
+
+
+def test_rerun_recording_is_valid(tmp_path: Path) -> None:
+    pytest.importorskip("rerun")
+    from spr_reference.viz.rerun_log import save_rerun
+
+    result, capture = _episode()
+    path = save_rerun(result, capture, tmp_path / "ep.rrd", title="test")
+    assert path.read_bytes()[:4] == b"RRF2"
+    cli = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
+    if not Path(cli).exists():
+        pytest.skip("the rerun CLI is not on PATH")
+    verify = subprocess.run([cli, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
+    assert verify.returncode == 0, verify.stderr
+    printed = subprocess.run(
+        [cli, "rrd", "print", str(path)], capture_output=True, text=True, timeout=60
+    ).stdout
+    for entity in (
+        "/camera/image/subtasks",
+        "/camera/image/trajectory",
+        "/plan/remaining",
+        "/monitor/events",
+    ):
+        assert entity in printed
