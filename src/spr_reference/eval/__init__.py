@@ -12,8 +12,7 @@ See ``docs/results.md`` for the definitions and the figures.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from spr_reference._lazy import lazy_exports
 
 _HOME = {
     "EpisodeJob": "episode",
@@ -32,15 +31,4 @@ _HOME = {
     "write_report": "report",
 }
 
-__all__ = sorted(_HOME)
-
-
-def __getattr__(name: str) -> Any:
-    module = _HOME.get(name)
-    if module is None:
-        raise AttributeError(f"module 'spr_reference.eval' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"spr_reference.eval.{module}"), name)
-
-
-def __dir__() -> list[str]:
-    return __all__
+__all__, __getattr__, __dir__ = lazy_exports(__name__, _HOME, globals())

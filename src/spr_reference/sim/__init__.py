@@ -14,8 +14,7 @@ Example:
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from spr_reference._lazy import lazy_exports
 
 _EXPORTS = {
     "BlockArm": "faults",
@@ -61,17 +60,4 @@ _EXPORTS = {
     "to_policy_image": "camera",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'spr_reference.sim' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"spr_reference.sim.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__all__, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

@@ -12,8 +12,7 @@ Names load lazily::
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from spr_reference._lazy import lazy_exports
 
 _HOME = {
     "FrameCapture": "timeline",
@@ -26,15 +25,4 @@ _HOME = {
     "save_video": "video",
 }
 
-__all__ = sorted(_HOME)
-
-
-def __getattr__(name: str) -> Any:
-    module = _HOME.get(name)
-    if module is None:
-        raise AttributeError(f"module 'spr_reference.viz' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"spr_reference.viz.{module}"), name)
-
-
-def __dir__() -> list[str]:
-    return __all__
+__all__, __getattr__, __dir__ = lazy_exports(__name__, _HOME, globals())
