@@ -10,8 +10,9 @@ episode is then run without the monitor for comparison. When no checkpoint is sh
 transport (the expert re-plans so fast after a drop on ``lift`` that the count is back before the
 monitor's confirmation window fills); the output says which policy ran.
 
-Writes ``<out>/demo.rrd`` (rerun), ``<out>/demo.gif`` (annotated), ``<out>/frame_*.png`` (the
-frames at the fault, the rewind and the end), ``<out>/demo_log.jsonl`` (per-query log for
+Writes ``<out>/demo.rrd`` (rerun), ``<out>/demo.gif`` and ``<out>/demo.mp4`` (annotated; the MP4
+when imageio-ffmpeg is installed), ``<out>/frame_*.png`` (the frames at the fault, the rewind and
+the end), ``<out>/demo_log.jsonl`` (per-query log for
 ``progress-monitor replay``) and ``<out>/report.json``; prints a short report.
 
 Example::
@@ -195,7 +196,11 @@ def run_demo(
     if result.steps not in capture.frames:  # the last frame, so the video ends on the outcome
         capture(env, env.observe(render=True), None)
     rrd = save_rerun(result, capture, out / "demo.rrd", title=f"task {setup.task}, policy: {used}")
-    gif = save_video(result, capture, out / "demo.gif", fps=6)
+    videos = [save_video(result, capture, out / "demo.gif", fps=6)]
+    try:
+        videos.append(save_video(result, capture, out / "demo.mp4", fps=6))
+    except ImportError as err:  # imageio-ffmpeg missing: the GIF is enough
+        _log.warning("no MP4: %s", err)
     pngs = _save_pngs(result, capture, out)
     log = write_episode_log(
         out / "demo_log.jsonl",
@@ -214,7 +219,7 @@ def run_demo(
         "fault": fault.model_dump(mode="json"),
         "monitor": "ProgressMonitor preset 'paper'",
         "with_monitor": _summary(result),
-        "files": [str(p) for p in (rrd, gif, log, *pngs)],
+        "files": [str(p) for p in (rrd, *videos, log, *pngs)],
     }
     if compare:
         report["without_monitor"] = _summary(run_episode(env, agent, None, **kwargs))

@@ -24,7 +24,7 @@ def test_demo_detects_the_drop_rewinds_and_recovers(tmp_path: Path) -> None:
     assert any("fault drop_object fired" in e for e in run["events"])
     assert run["success"], run["events"]
     assert "return to initial position" in run["instructions"]
-    for name in ("demo.rrd", "demo.gif", "demo_log.jsonl", "frame_rewind.png", "report.json"):
+    for name in ("demo.rrd", "demo.gif", "demo.mp4", "demo_log.jsonl", "frame_rewind.png", "report.json"):
         assert (tmp_path / name).stat().st_size > 0
     assert json.loads((tmp_path / "report.json").read_text())["policy"] == report["policy"]
     (episode,) = iter_episodes([tmp_path / "demo_log.jsonl"])

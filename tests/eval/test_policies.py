@@ -54,6 +54,22 @@ def test_missing_checkpoint_names_the_file_and_how_to_make_it(tmp_path: Path) ->
     assert "--variant baseline" in text
 
 
+def test_a_suite_task_uses_its_own_checkpoint_before_the_suite_model(tmp_path: Path) -> None:
+    (tmp_path / "libero_object.safetensors").write_bytes(b"")
+    assert resolve_policy("spr", "libero_object/3", checkpoints=tmp_path).checkpoint == (
+        tmp_path / "libero_object.safetensors"
+    )
+    (tmp_path / "libero_object_3.safetensors").write_bytes(b"")
+    assert resolve_policy("spr", "libero_object/3", checkpoints=tmp_path).checkpoint == (
+        tmp_path / "libero_object_3.safetensors"
+    )
+    # The suite's full model is the no-rewind fallback too; another suite's model is never used.
+    spec = resolve_policy("no-rewind", "libero_object/5", checkpoints=tmp_path)
+    assert spec.checkpoint == tmp_path / "libero_object.safetensors" and spec.variant == "full"
+    with pytest.raises(PolicyUnavailableError, match=r"libero_spatial_0\.safetensors"):
+        resolve_policy("spr", "libero_spatial/0", checkpoints=tmp_path)
+
+
 @pytest.mark.parametrize(
     ("name", "message"),
     [

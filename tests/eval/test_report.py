@@ -63,4 +63,6 @@ def test_report_files(tmp_path: Path) -> None:
     summary = json.loads(paths["json"].read_text())
     assert summary["crashed"] == [{"job_id": "lift|drop|spr|3", "error": "RuntimeError: boom"}]
     assert summary["success_vs_length"]["limits"][-1] == 150
+    by_suite = summary["success_vs_length"]["by_suite"]
+    assert next(iter(by_suite)) == "nominal" and set(by_suite) == {r["suite"] for r in _records()}
     assert paths["plot"].read_bytes()[:4] == b"\x89PNG"

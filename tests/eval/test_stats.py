@@ -80,6 +80,13 @@ def test_success_curve_counts_success_at_or_before_each_limit() -> None:
     assert success_curve(records, [39, 40, 49, 50, 100]) == {"a": [0.0, 1 / 3, 1 / 3, 2 / 3, 2 / 3]}
 
 
+def test_success_curve_of_one_suite_ignores_the_others() -> None:
+    records = [_rec("a", "nominal", 0, True), _rec("a", "camera", 1, False), _rec("b", "camera", 2, True)]
+    assert success_curve(records, [50], suite="camera") == {"a": [0.0], "b": [1.0]}
+    assert success_curve(records, [50], suite="nominal") == {"a": [1.0]}
+    assert success_curve(records, [50]) == {"a": [0.5], "b": [1.0]}
+
+
 def test_rewind_stats_pair_monitored_episodes_with_the_same_seed_without_monitor() -> None:
     records = [
         # ep 0: trigger, success; pair succeeded -> unneeded

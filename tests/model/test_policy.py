@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import re
 from pathlib import Path
 from types import SimpleNamespace
@@ -16,6 +17,7 @@ from spr_reference.model.cli import add_train_parser, run_train
 from spr_reference.model.data import Sample
 from spr_reference.model.errors import CheckpointError
 from spr_reference.model.policy import SPRPolicy
+from spr_reference.model.records import load_samples
 from spr_reference.model.tokenizer import token_to_bin
 
 from ._helpers import TINY
@@ -72,6 +74,23 @@ def test_spr_train_command(tmp_path: Path, records_dir: Path) -> None:
     assert len((tmp_path / "run" / "metrics.jsonl").read_text().splitlines()) == 2
     bad = parser.parse_args(["train", "--data", str(tmp_path / "missing"), "--out", str(tmp_path / "x")])
     assert run_train(bad) == 1
+
+
+def test_spr_train_reads_several_record_folders_together(
+    tmp_path: Path, records_dir: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    parser = argparse.ArgumentParser()
+    add_train_parser(parser.add_subparsers(dest="command"))
+    config = tmp_path / "cfg.json"
+    config.write_text(json.dumps({"model": TINY.model_dump(mode="json"), "steps": 1, "batch_size": 4,
+                                  "threads": 1, "val_fraction": 0.0}))  # fmt: skip
+    one = len(load_samples(records_dir))
+    args = parser.parse_args(["train", "--data", str(records_dir), str(records_dir), "--config", str(config),
+                              "--out", str(tmp_path / "run"), "--quiet"])  # fmt: skip
+    with caplog.at_level(logging.INFO, logger="spr.train"):
+        assert args.handler(args) == 0
+    assert caplog.text.count(f"{one} samples from {records_dir}") == 2
+    assert f"{2 * one} train / 0 val samples" in caplog.text
 
 
 def test_the_shipped_lift_checkpoint_loads_and_answers() -> None:

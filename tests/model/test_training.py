@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from spr_reference.model.checkpoint import load_checkpoint, save_checkpoint
+from spr_reference.model.checkpoint import export_checkpoint, load_checkpoint, save_checkpoint
 from spr_reference.model.data import Sample
 from spr_reference.model.decoding import greedy_decode
 from spr_reference.model.errors import CheckpointError, ModelError
@@ -74,6 +74,27 @@ def test_save_and_load_give_identical_outputs(tmp_path: Path, trained: Path, sam
     assert torch.equal(a, b)
     grammar = Grammar(ckpt.tokenizer, ckpt.config.answer)
     assert greedy_decode(ckpt.net, grammar, image, instr) == greedy_decode(again.net, grammar, image, instr)
+
+
+def test_a_float16_export_is_half_the_size_and_loads_as_float32(
+    tmp_path: Path, trained: Path, samples: list[Sample]
+) -> None:
+    ckpt = load_checkpoint(trained)
+    half = export_checkpoint(trained, tmp_path / "half.safetensors")
+    assert half.stat().st_size < 0.6 * trained.stat().st_size
+    again = load_checkpoint(half)
+    assert again.info == ckpt.info and again.tokenizer.to_dict() == ckpt.tokenizer.to_dict()
+    for (name, p), q in zip(ckpt.net.state_dict().items(), again.net.state_dict().values(), strict=True):
+        assert q.dtype == p.dtype
+        assert torch.allclose(p, q, rtol=1e-3, atol=1e-4), name
+    image = torch.from_numpy(samples[0].image)[None]
+    instr = torch.tensor([ckpt.tokenizer.text_ids(samples[0].instruction)])
+    ids = torch.tensor([[1, 7]])
+    with torch.no_grad():
+        a = ckpt.net(image, None, instr, ids, torch.zeros_like(ids))
+        b = again.net(image, None, instr, ids, torch.zeros_like(ids))
+    assert torch.allclose(a, b, atol=0.05)
+    assert not list(tmp_path.glob("*.optim.safetensors"))
 
 
 def test_kv_cache_decoding_matches_a_full_forward(trained: Path, samples: list[Sample]) -> None:

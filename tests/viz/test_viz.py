@@ -111,6 +111,34 @@ def test_gif_is_written_with_one_frame_per_capture(tmp_path: Path) -> None:
         save_video(result, capture, tmp_path / "ep.avi")
 
 
+def test_mp4_is_written_atomically_with_every_frame(tmp_path: Path) -> None:
+    imageio = pytest.importorskip("imageio.v2")
+    pytest.importorskip("imageio_ffmpeg")
+    from spr_reference.viz.video import save_video
+
+    result, capture = _episode()
+    path = save_video(result, capture, tmp_path / "ep.mp4", fps=5)
+    frames = imageio.mimread(path)
+    assert len(frames) == len(capture.frames)
+    h, w = frames[0].shape[:2]
+    assert h % 16 == 0 and w % 16 == 0
+    assert [p.name for p in tmp_path.iterdir()] == ["ep.mp4"]  # no temporary file left behind
+
+
+def test_a_failed_video_write_leaves_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    imageio = pytest.importorskip("imageio.v2")
+    from spr_reference.viz.video import save_video
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise OSError("disk full")
+
+    monkeypatch.setattr(imageio, "mimsave", broken)
+    result, capture = _episode()
+    with pytest.raises(OSError, match="disk full"):
+        save_video(result, capture, tmp_path / "ep.gif")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_rerun_recording_is_valid(tmp_path: Path) -> None:
     pytest.importorskip("rerun")
     from spr_reference.viz.rerun_log import save_rerun

@@ -19,8 +19,10 @@ in ``reverse_replay`` mode: the model-free recovery for policies never trained t
 For example ``baseline+reverse-replay`` or ``expert+no-monitor``.
 
 Checkpoints are looked up in a folder (default: the package's shipped checkpoints,
-``spr_reference/model/checkpoints/``). A missing one raises :class:`PolicyUnavailableError`,
-whose message names the file and the commands that make it.
+``spr_reference/model/checkpoints/``). For a task of a suite (``libero_object/3``) the task's own
+file ``libero_object_3[-<variant>].safetensors`` is used when it exists, else the suite's
+multi-task model ``libero_object[-<variant>].safetensors``. A missing one raises
+:class:`PolicyUnavailableError`, whose message names the file and the commands that make it.
 
 Example:
     >>> spec = resolve_policy("baseline+reverse-replay", "lift", checkpoints="ckpts")
@@ -160,6 +162,16 @@ def _checkpoint_name(task: str, variant: str) -> str:
     return f"{task.replace('/', '_')}{_SUFFIX[variant]}.safetensors"
 
 
+def _find_checkpoint(folder: Path, task: str, variant: str) -> Path:
+    """The task's own checkpoint if it exists, else its suite's; the task's path when neither does."""
+    own = folder / _checkpoint_name(task, variant)
+    if "/" in task and not own.is_file():
+        suite = folder / _checkpoint_name(task.split("/", 1)[0], variant)
+        if suite.is_file():
+            return suite
+    return own
+
+
 def resolve_policy(name: str, task: str, *, checkpoints: str | Path | None = None) -> PolicySpec:
     """Resolve a policy name for ``task``.
 
@@ -193,13 +205,13 @@ def resolve_policy(name: str, task: str, *, checkpoints: str | Path | None = Non
     if variant is None:
         return PolicySpec(name, task, "expert", None, None, mode, f"scripted expert, {monitor}")
     folder = Path(checkpoints) if checkpoints is not None else default_checkpoint_dir()
-    path = folder / _checkpoint_name(task, variant)
+    path = _find_checkpoint(folder, task, variant)
     if path.is_file():
         return PolicySpec(
             name, task, "checkpoint", path, variant, mode, f"{variant} checkpoint {path.name}, {monitor}"
         )
     if variant == "no_rewind":
-        full = folder / _checkpoint_name(task, "full")
+        full = _find_checkpoint(folder, task, "full")
         if full.is_file():
             return PolicySpec(
                 name,

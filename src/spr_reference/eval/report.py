@@ -63,7 +63,14 @@ def _markdown(rows: list[dict[str, Any]], drops: list[dict[str, Any]], rewinds: 
     return "\n".join(lines) + "\n"
 
 
+def _suites(records: Sequence[dict[str, Any]]) -> list[str]:
+    """The suites in the records, nominal first, then in name order."""
+    names = {r["suite"] for r in records if r.get("status") == "ok"}
+    return sorted(names, key=lambda name: (name != "nominal", name))
+
+
 def _plot(records: Sequence[dict[str, Any]], path: Path) -> list[int]:
+    """One panel per suite (nominal first): success rate against the episode length limit."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -71,17 +78,27 @@ def _plot(records: Sequence[dict[str, Any]], path: Path) -> list[int]:
 
     top = max((r["max_steps"] for r in records if r.get("status") == "ok"), default=0)
     limits = sorted({max(1, round(top * f / 20)) for f in range(1, 21)}) if top else []
-    curves = success_curve(records, limits)
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
-    for policy, values in curves.items():
-        ax.plot(limits, [100 * v for v in values], marker="o", markersize=3, label=policy)
-    ax.set_xlabel("maximum episode length (control steps)")
-    ax.set_ylabel("success rate (%)")
-    ax.set_ylim(-2, 102)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    ax.set_title("Success vs maximum episode length")
-    fig.tight_layout()
+    suites = _suites(records)
+    cols = min(4, len(suites))
+    rows = -(-len(suites) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.0 * rows), dpi=120, squeeze=False,
+                             sharex=True, sharey=True)  # fmt: skip
+    for ax, suite in zip(axes.flat, suites, strict=False):
+        for policy, values in success_curve(records, limits, suite=suite).items():
+            ax.plot(limits, [100 * v for v in values], marker="o", markersize=2.5, label=policy)
+        ax.set_title(suite, fontsize=10)
+        ax.set_ylim(-2, 102)
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[len(suites) :]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("max episode length (steps)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("success rate (%)")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), frameon=False)
+    fig.suptitle("Success vs maximum episode length, per suite")
+    fig.tight_layout(rect=(0, 0.08 if rows == 1 else 0.05, 1, 1))
     fig.savefig(path)
     plt.close(fig)
     return limits
@@ -131,7 +148,11 @@ def write_report(
         "success": rows,
         "drops": drops,
         "rewinds": rewinds,
-        "success_vs_length": {"limits": limits, "rates": success_curve(records, limits)},
+        "success_vs_length": {
+            "limits": limits,
+            "rates": success_curve(records, limits),
+            "by_suite": {suite: success_curve(records, limits, suite=suite) for suite in _suites(records)},
+        },
         "crashed": [{"job_id": r["job_id"], "error": r.get("error")} for r in crashed],
     }
     paths["json"].write_text(json.dumps(summary, indent=2), encoding="utf-8")

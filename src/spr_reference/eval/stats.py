@@ -101,11 +101,17 @@ def suite_drops(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def success_curve(records: Sequence[dict[str, Any]], limits: Sequence[int]) -> dict[str, list[float]]:
-    """Per policy: the success rate (over all its finished episodes) at each max episode length."""
+def success_curve(
+    records: Sequence[dict[str, Any]], limits: Sequence[int], *, suite: str | None = None
+) -> dict[str, list[float]]:
+    """Per policy: the success rate (over its finished episodes) at each max episode length.
+
+    ``suite`` keeps only that suite's episodes; ``None`` pools all suites.
+    """
     by: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in _ok(records):
-        by[r["policy"]].append(r)
+        if suite is None or r["suite"] == suite:
+            by[r["policy"]].append(r)
     return {
         policy: [
             sum(1 for r in rs if r["success"] and r["success_step"] <= limit) / len(rs) for limit in limits

@@ -4,6 +4,9 @@ No pickle anywhere: weights are read with ``safetensors`` and everything else is
 a checkpoint never runs code. Writes are atomic (a temporary file in the same folder, flushed,
 then renamed), so a crash never leaves a half-written checkpoint under the final name. The
 optimiser state for resuming lives beside it in ``<name>.optim.safetensors``.
+
+Weights are stored as float32, or as float16 with ``half=True`` (:func:`export_checkpoint`: half
+the size, for shipping); loading always gives a float32 network.
 """
 
 from __future__ import annotations
@@ -26,7 +29,14 @@ from spr_reference.model.errors import CheckpointError, ModelError
 from spr_reference.model.network import SPRNet
 from spr_reference.model.tokenizer import SPRTokenizer
 
-__all__ = ["FORMAT", "Checkpoint", "load_checkpoint", "load_optimizer", "save_checkpoint"]
+__all__ = [
+    "FORMAT",
+    "Checkpoint",
+    "export_checkpoint",
+    "load_checkpoint",
+    "load_optimizer",
+    "save_checkpoint",
+]
 
 FORMAT: Final = "spr-reference-model"
 VERSION: Final = "1"
@@ -66,6 +76,7 @@ def save_checkpoint(
     *,
     info: dict[str, Any] | None = None,
     optimizer: torch.optim.Optimizer | None = None,
+    half: bool = False,
 ) -> Path:
     """Write ``net`` (and optionally the optimiser state) atomically; returns the path.
 
@@ -76,6 +87,7 @@ def save_checkpoint(
         stats: the action statistics used to bin the training actions.
         info: JSON-ready extras (step, metrics, variant).
         optimizer: also write ``<path stem>.optim.safetensors`` for resuming.
+        half: store floating-point weights as float16 (loading casts them back to float32).
     """
     path = Path(path)
     metadata = {
@@ -86,7 +98,10 @@ def save_checkpoint(
         "action_stats": json.dumps(stats.to_dict()),
         "info": json.dumps(info or {}),
     }
-    _atomic_save(dict(net.state_dict()), path, metadata)
+    weights = dict(net.state_dict())
+    if half:
+        weights = {k: v.half() if v.is_floating_point() else v for k, v in weights.items()}
+    _atomic_save(weights, path, metadata)
     if optimizer is not None:
         tensors: dict[str, torch.Tensor] = {}
         state = optimizer.state_dict()
@@ -96,6 +111,16 @@ def save_checkpoint(
         groups = json.dumps(state["param_groups"])
         _atomic_save(tensors, optimizer_path(path), {"format": FORMAT + "-optim", "param_groups": groups})
     return path
+
+
+def export_checkpoint(source: str | Path, target: str | Path, *, half: bool = True) -> Path:
+    """Copy checkpoint ``source`` to ``target`` without its optimiser state (float16 by default).
+
+    Example: ``export_checkpoint("runs/lift/model.safetensors", "lift.safetensors")`` is how the
+    shipped checkpoints were made from training runs.
+    """
+    ckpt = load_checkpoint(source)
+    return save_checkpoint(target, ckpt.net, ckpt.tokenizer, ckpt.stats, info=ckpt.info, half=half)
 
 
 def optimizer_path(path: str | Path) -> Path:
@@ -142,7 +167,9 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         raise CheckpointError(path, f"bad metadata: {err}") from None
     net = SPRNet(config, tokenizer.vocab_size)
     try:
-        net.load_state_dict(tensors, strict=True)
+        net.load_state_dict(
+            {k: v.float() if v.is_floating_point() else v for k, v in tensors.items()}, strict=True
+        )
     except RuntimeError as err:
         raise CheckpointError(path, f"the weights do not match the stored config: {err}") from None
     net.eval()

@@ -3,6 +3,7 @@
 Example::
 
     spr train --data out/records --config cfg.json --out runs/lift
+    spr train --data rec/task0 rec/task1 rec/task2 --out runs/multi   # one model, several folders
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ _log = logging.getLogger("spr.train")
 def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``train`` subcommand to an ``argparse`` subparsers object."""
     p = subparsers.add_parser("train", help="train the reference SPR model on curated records")
-    p.add_argument("--data", type=Path, required=True, help="records folder written by `spr curate`")
+    p.add_argument("--data", type=Path, nargs="+", required=True,
+                   help="records folder(s) written by `spr curate` (several: trained together)")  # fmt: skip
     p.add_argument("--config", type=Path, default=None, help="training config JSON (default: the defaults)")
     p.add_argument("--out", type=Path, default=Path("runs/spr"), help="output folder (default runs/spr)")
     variants = ("full", "no_rewind", "no_semantics", "baseline", "no-rewind", "no-semantics")
@@ -52,8 +54,11 @@ def run_train(args: argparse.Namespace) -> int:
         if args.steps is not None:
             update["steps"] = args.steps
         config = config.model_validate({**config.model_dump(), **update})
-        samples = load_samples(args.data)
-        _log.info("%d samples from %s", len(samples), args.data)
+        samples = []
+        for folder in args.data:
+            part = load_samples(folder)
+            _log.info("%d samples from %s", len(part), folder)
+            samples.extend(part)
         result = train(samples, config, args.out, resume=not args.no_resume, log=_log.info)
     except (ModelError, ValueError, OSError) as err:
         _log.error("train failed: %s", err)

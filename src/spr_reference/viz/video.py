@@ -1,11 +1,14 @@
 """Write an annotated GIF (or MP4) of an episode with imageio.
 
 Frames are :func:`~spr_reference.viz.annotate.annotate_frame` renderings of each captured frame.
-``.gif`` needs only imageio (and Pillow, which it installs); ``.mp4`` also needs ``imageio-ffmpeg``.
+``.gif`` needs only imageio (and Pillow, which it installs); ``.mp4`` (H.264) also needs
+``imageio-ffmpeg`` (both come with the ``viz`` extra). Files are written atomically.
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -42,17 +45,33 @@ def save_video(
     frames: list[Any] = annotated_frames(result, capture, width=width)
     if not frames:
         raise ValueError("no frames were captured: pass the FrameCapture as a hook to run_episode")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix == ".gif":
-        imageio.mimsave(path, frames, duration=1000.0 / fps, loop=0)
-    elif path.suffix == ".mp4":
+    if path.suffix not in (".gif", ".mp4"):
+        raise ValueError(f"video suffix must be .gif or .mp4, actual value: {path.suffix!r}")
+    if path.suffix == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401
         except ImportError:
             raise ImportError(
-                "MP4 needs imageio-ffmpeg: pip install imageio-ffmpeg (or write a .gif)"
+                "MP4 needs imageio-ffmpeg: pip install progress-monitor[viz]  (or write a .gif)"
             ) from None
-        imageio.mimsave(path, frames, fps=fps)
-    else:
-        raise ValueError(f"video suffix must be .gif or .mp4, actual value: {path.suffix!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # Written next to the target and renamed, so a crash never leaves a half-written video.
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        if path.suffix == ".gif":
+            imageio.mimsave(tmp, frames, duration=1000.0 / fps, loop=0)
+        else:
+            # H.264 in yuv420p needs even sides; pad to a multiple of 16 (ffmpeg's macro block).
+            imageio.mimsave(tmp, [_pad16(f) for f in frames], fps=fps, macro_block_size=1)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
+
+
+def _pad16(frame: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    h, w = frame.shape[:2]
+    return np.pad(frame, ((0, -h % 16), (0, -w % 16), (0, 0)), mode="edge")
