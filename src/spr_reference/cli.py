@@ -2,7 +2,7 @@
 
 Example::
 
-    spr collect --task libero_object/0 --episodes 50 --out demos.hdf5 --image-size 128
+    spr collect --task libero_object/0 --episodes 50 --out demos.hdf5 --image-size 128 [--depth] [--wrist]
 """
 
 from __future__ import annotations
@@ -26,13 +26,24 @@ def _collect(args: argparse.Namespace) -> int:
     from spr_reference.sim.recording import DemoRecorder, DemoWriter
     from spr_reference.sim.runner import run_episode
 
+    for flag in ("depth", "wrist"):
+        if getattr(args, flag) and args.image_size < 1:
+            _log.error(
+                "--%s needs --image-size (the policy image size), actual value: %s", flag, args.image_size
+            )
+            return 2
     config = EnvConfig(image_size=args.image_size or 128)
     env = make_env(args.task, config)
     expert = ScriptedExpert(env, ExpertConfig(chunk_size=args.chunk))
-    recorder = DemoRecorder(image_size=args.image_size)
+    recorder = DemoRecorder(image_size=args.image_size, depth=args.depth, wrist=args.wrist)
     n_states = env.num_init_states
     kept = failed = 0
-    settings = {**env.settings(), "expert": expert.config.model_dump(), "max_steps": args.max_steps}
+    settings = {
+        **env.settings(),
+        "expert": expert.config.model_dump(),
+        "max_steps": args.max_steps,
+        "recording": {"image_size": args.image_size, "depth": args.depth, "wrist": args.wrist},
+    }
     with DemoWriter(args.out, task=env.task.name, instruction=env.instruction, env_args=settings) as writer:
         bar = tqdm(range(args.episodes), desc=f"collect {env.task.name}", unit="ep", disable=args.quiet)
         for episode in bar:
@@ -77,6 +88,16 @@ def _parser() -> argparse.ArgumentParser:
     collect.add_argument("--out", type=Path, required=True, help="output .hdf5 file (written atomically)")
     collect.add_argument(
         "--image-size", type=int, default=0, help="record policy images of this size (0: none)"
+    )
+    collect.add_argument(
+        "--depth",
+        action="store_true",
+        help="also record the policy camera's metric depth (obs/agentview_depth; needs --image-size)",
+    )
+    collect.add_argument(
+        "--wrist",
+        action="store_true",
+        help="also record the wrist camera at --image-size (obs/eye_in_hand_image)",
     )
     collect.add_argument("--keep-failed", action="store_true", help="keep failed episodes under /failed")
     collect.add_argument("--max-steps", type=int, default=None, help="step limit (default: the task's)")

@@ -20,6 +20,14 @@ from spr_reference.curation.annotations import (
     load_annotations,
     parse_annotations,
 )
+from spr_reference.curation.depth import (
+    DEPTH_FAR,
+    DEPTH_LEVELS,
+    DEPTH_NEAR,
+    DepthCodes,
+    depth_from_codes,
+    quantise_depth,
+)
 from spr_reference.curation.descriptions import Describer, TemplateDescriber
 from spr_reference.curation.episode import GRID_SIZE, CameraProjection, Episode, GoalSpec, TaskStructure
 from spr_reference.curation.errors import AnnotationError, CurationError
@@ -41,6 +49,9 @@ from spr_reference.curation.track import ImageTrack, Locator, ProjectedTrack, Te
 
 __all__ = [
     "ANNOTATION_FORMAT",
+    "DEPTH_FAR",
+    "DEPTH_LEVELS",
+    "DEPTH_NEAR",
     "GRID_SIZE",
     "VARIANTS",
     "AnnotationError",
@@ -51,6 +62,7 @@ __all__ = [
     "CurationError",
     "CurationPipeline",
     "CurationRecord",
+    "DepthCodes",
     "Describer",
     "Episode",
     "FrameLabels",
@@ -76,12 +88,14 @@ __all__ = [
     "compose",
     "compute_labels",
     "default_smoother",
+    "depth_from_codes",
     "discretise",
     "draw_plan",
     "episode_from_demo",
     "iter_records",
     "load_annotations",
     "parse_annotations",
+    "quantise_depth",
     "read_hdf5_episodes",
     "reverse_actions",
     "task_structure_from_settings",

@@ -3,6 +3,7 @@
 Example::
 
     spr curate demos.hdf5 out/ --variant full --chunk 8 --preview 4
+    spr curate demos.hdf5 out/ --depth-grid 10 --depth-range 0.3 2.5 [--no-wrist]
 
 Registered in :mod:`spr_reference.cli` by ``add_curate_parser(commands)``.
 """
@@ -14,6 +15,8 @@ import logging
 import shutil
 from pathlib import Path
 from typing import Any, cast
+
+from spr_reference.curation.depth import DEPTH_FAR, DEPTH_NEAR
 
 __all__ = ["add_curate_parser", "build_pipeline", "run_curate"]
 
@@ -69,6 +72,23 @@ def add_curate_parser(subparsers: Any) -> argparse.ArgumentParser:
         default="open",
         help="rewind gripper command: held open, or the reversed commands (default open)",
     )
+    p.add_argument(
+        "--depth-grid",
+        type=int,
+        default=10,
+        metavar="G",
+        help="depth codes: a G x G grid of cell medians, G*G codes per record, when the demos have "
+        "depth (spr collect --depth); 0: no depth codes (default 10)",
+    )
+    p.add_argument(
+        "--depth-range",
+        type=float,
+        nargs=2,
+        default=(DEPTH_NEAR, DEPTH_FAR),
+        metavar=("NEAR", "FAR"),
+        help=f"metres quantised linearly into codes 0..127, clipped (default {DEPTH_NEAR} {DEPTH_FAR})",
+    )
+    p.add_argument("--no-wrist", action="store_true", help="leave the demos' wrist frames out of the records")
     p.add_argument("--demos-per-shard", type=int, default=8, help="demos per shard (default 8)")
     p.add_argument("--include-failed", action="store_true", help="also curate demos under /failed")
     p.add_argument(
@@ -88,6 +108,7 @@ def add_curate_parser(subparsers: Any) -> argparse.ArgumentParser:
 def build_pipeline(args: argparse.Namespace, episodes: list[Any]) -> Any:
     """The :class:`CurationPipeline` the arguments describe."""
     from spr_reference.curation.annotations import AnnotationSegmenter, load_annotations
+    from spr_reference.curation.depth import DepthCodes
     from spr_reference.curation.labels import LabelConfig
     from spr_reference.curation.pipeline import CurationPipeline
     from spr_reference.curation.rewind import RewindConfig
@@ -121,10 +142,11 @@ def build_pipeline(args: argparse.Namespace, episodes: list[Any]) -> Any:
         smoother=compose([JumpOutlierFilter(), SegmentMedianFilter(args.median_window)]),
         labels=labels,
         rewind=None if args.no_rewind else RewindConfig(gripper=args.rewind_gripper),
+        depth=DepthCodes(args.depth_grid, *args.depth_range) if args.depth_grid else None,
     )
 
 
-def _settings(args: argparse.Namespace) -> dict[str, Any]:
+def _settings(args: argparse.Namespace, episodes: list[Any]) -> dict[str, Any]:
     keys = (
         "variant",
         "chunk",
@@ -142,6 +164,13 @@ def _settings(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {key: getattr(args, key) for key in keys}
     out["demos"] = str(args.demos.resolve())
     out["annotations"] = None if args.annotations is None else str(args.annotations.resolve())
+    # Depth and wrist settings only matter (and are only recorded) when the demos have them, so a
+    # folder curated from demos without them keeps the settings it had before these options.
+    if any(ep.depth is not None for ep in episodes):
+        out["depth_grid"] = args.depth_grid
+        out["depth_range"] = list(args.depth_range)
+    if any(ep.wrist_frames is not None for ep in episodes):
+        out["wrist"] = not args.no_wrist
     return out
 
 
@@ -162,10 +191,11 @@ def run_curate(args: argparse.Namespace) -> int:
             episodes,
             args.out,
             pipeline,
-            settings=_settings(args),
+            settings=_settings(args, episodes),
             demos_per_shard=args.demos_per_shard,
             progress=not args.quiet,
             skip_bad_demos=args.skip_bad_demos,
+            wrist=not args.no_wrist,
         )
         _log.info(
             "%s: %d shards written, %d resumed, %d records; %d demos left out",

@@ -133,6 +133,11 @@ class Episode:
         camera: the projection of ``grip_positions``.
         task: the task's goals, for description templates.
         meta: free JSON-ready extras copied into every record (task name, seed...).
+        depth: ``(T, H, W)`` metric depth maps of the policy camera (metres along the viewing axis,
+            finite, >= 0, the frames' orientation), or ``None``; quantised into each plan's depth
+            codes (:mod:`spr_reference.curation.depth`).
+        wrist_frames: ``(T, H, W, 3)`` uint8 wrist camera images, or ``None``; stored beside the
+            frames in the records.
 
     Example:
         >>> ep = Episode("demo_0", "lift the cube", np.zeros((4, 7)), grip_pixels=np.zeros((4, 2)))
@@ -150,6 +155,8 @@ class Episode:
     camera: CameraProjection | None = None
     task: TaskStructure | None = None
     meta: dict[str, Any] = field(default_factory=dict)
+    depth: NDArray[np.floating[Any]] | None = None
+    wrist_frames: NDArray[np.uint8] | None = None
 
     def __post_init__(self) -> None:
         actions = _array(self, "actions", self.actions, 2)
@@ -166,6 +173,21 @@ class Episode:
                     f"frames must be a (T, H, W, 3) uint8 array, actual: {frames.shape} {frames.dtype}"
                 )
             object.__setattr__(self, "frames", self._check_length("frames", frames, length))
+        if self.wrist_frames is not None:
+            wrist = np.asarray(self.wrist_frames)
+            if wrist.ndim != 4 or wrist.shape[3] != 3 or wrist.dtype != np.uint8:
+                self._fail(
+                    f"wrist_frames must be a (T, H, W, 3) uint8 array, actual: {wrist.shape} {wrist.dtype}"
+                )
+            object.__setattr__(self, "wrist_frames", self._check_length("wrist_frames", wrist, length))
+        if self.depth is not None:
+            depth = np.asarray(self.depth)
+            if depth.ndim != 3 or not np.issubdtype(depth.dtype, np.floating):
+                self._fail(f"depth must be a (T, H, W) float array, actual: {depth.shape} {depth.dtype}")
+            bad = ~(np.isfinite(depth) & (depth >= 0))
+            if bad.any():
+                self._fail("depth must be finite and >= 0 (metres)", frame=int(np.argwhere(bad)[0][0]))
+            object.__setattr__(self, "depth", self._check_length("depth", depth, length))
         if self.grip_pixels is not None:
             pixels = _array(self, "grip_pixels", self.grip_pixels, 2, allow_nan=True)
             if pixels.shape[1] != 2:

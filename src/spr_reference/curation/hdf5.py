@@ -3,7 +3,8 @@
 Reading and validation are the harness's own (:func:`spr_reference.sim.recording.read_demos`);
 this module only maps a validated :class:`~spr_reference.sim.recording.Demo` onto an episode:
 grip pixels from ``obs/grip_pixel`` (``-1`` = off-screen becomes NaN), frames from
-``obs/agentview_image`` when recorded, the gripper signal from the gripper command ``actions[:, 6]``,
+``obs/agentview_image``, metric depth maps from ``obs/agentview_depth`` (as stored, float16) and wrist frames
+from ``obs/eye_in_hand_image`` when recorded, the gripper signal from the gripper command ``actions[:, 6]``,
 and the task's goals from the recorded task settings (robosuite tasks by name; LIBERO tasks from the
 goal section of their BDDL file).
 """
@@ -65,7 +66,7 @@ def episode_from_demo(
     demo: Any, *, task: TaskStructure | None, source: str = "", task_name: str = ""
 ) -> Episode:
     """An episode from a harness ``Demo`` (see the module docstring for the mapping)."""
-    from spr_reference.sim.recording import IMAGE_KEY
+    from spr_reference.sim.recording import DEPTH_KEY, IMAGE_KEY, WRIST_KEY
 
     pixels = np.asarray(demo.obs["grip_pixel"], dtype=np.float64)
     pixels[(pixels < 0).any(axis=1)] = np.nan
@@ -78,6 +79,8 @@ def episode_from_demo(
         grip_pixels=pixels,
         task=task,
         meta={"source": source, "task": task_name, "init_state": demo.init_state, "success": demo.success},
+        depth=demo.obs.get(DEPTH_KEY),
+        wrist_frames=demo.obs.get(WRIST_KEY),
     )
 
 

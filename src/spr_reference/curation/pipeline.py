@@ -16,7 +16,7 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from progress_monitor import format_plan
 from progress_monitor.errors import PlanError
 from progress_monitor.plan import Plan
+from spr_reference.curation.depth import DepthCodes
 from spr_reference.curation.descriptions import Describer, TemplateDescriber
 from spr_reference.curation.episode import Episode
 from spr_reference.curation.errors import CurationError
@@ -78,7 +79,12 @@ class CurationRecord:
 
 @dataclass(frozen=True)
 class CuratedEpisode:
-    """Everything the pipeline derived from one demonstration."""
+    """Everything the pipeline derived from one demonstration.
+
+    ``depth_codes`` is ``(T, G * G)`` (the depth codes of every source frame) when the episode has
+    depth maps and the pipeline quantises them, else ``None``; each record's plan carries the codes
+    of its own frame (a rewind record, those of the frame it shows).
+    """
 
     episode: Episode
     segments: tuple[Segment, ...]
@@ -87,6 +93,7 @@ class CuratedEpisode:
     forward: FrameLabels
     rewind: FrameLabels | None
     rewind_instruction: str
+    depth_codes: NDArray[np.int64] | None = None
 
     def records(self) -> list[CurationRecord]:
         """Forward then rewind records, each with its text and plan."""
@@ -105,6 +112,9 @@ class CuratedEpisode:
         frames = labels.frames.tolist()
         valid = labels.action_valid.tolist()
         chunks = labels.actions.tolist()
+        if self.depth_codes is not None:
+            codes = self.depth_codes.tolist()
+            plans = [replace(plan, depth=tuple(codes[f])) for plan, f in zip(plans, frames, strict=True)]
         return [
             CurationRecord(
                 demo,
@@ -153,6 +163,8 @@ class CurationPipeline:
         smoother: track cleaning (default: :func:`default_smoother`).
         labels: label settings (chunk size, variant...).
         rewind: rewind-data settings, or ``None`` for no rewind data.
+        depth: how depth maps become each plan's depth codes, or ``None`` for no depth codes;
+            applies only to episodes that have ``depth`` (others curate exactly as without it).
     """
 
     segmenter: Segmenter = field(default_factory=GripperSegmenter)
@@ -161,6 +173,7 @@ class CurationPipeline:
     smoother: TrackSmoother = field(default_factory=default_smoother)
     labels: LabelConfig = field(default_factory=LabelConfig)
     rewind: RewindConfig | None = field(default_factory=RewindConfig)
+    depth: DepthCodes | None = field(default_factory=DepthCodes)
 
     def curate(self, episode: Episode) -> CuratedEpisode:
         """Run every step on ``episode``; errors are :class:`CurationError` naming the demo (and frame)."""
@@ -190,7 +203,13 @@ class CurationPipeline:
         if self.rewind is not None:
             rewind = rewind_labels(points, ends, descriptions, episode.actions, self.labels, self.rewind)
         instruction = self.rewind.instruction if self.rewind is not None else ""
-        return CuratedEpisode(episode, segments, track, points, forward, rewind, instruction)
+        codes = None
+        if self.depth is not None and episode.depth is not None:
+            try:
+                codes = self.depth.codes(episode.depth)
+            except ValueError as err:
+                raise CurationError(f"depth codes: {err}", demo=demo) from None
+        return CuratedEpisode(episode, segments, track, points, forward, rewind, instruction, codes)
 
     def describe(self) -> dict[str, Any]:
         """A JSON-ready description of the settings (recorded in the output manifest)."""
@@ -201,4 +220,5 @@ class CurationPipeline:
             "smoother": repr(self.smoother),
             "labels": repr(self.labels),
             "rewind": repr(self.rewind),
+            "depth": repr(self.depth),
         }

@@ -7,12 +7,16 @@ Layout of an output folder (``FORMAT = "spr-records"``, version 1)::
       shard-00000.jsonl     one JSON object per record (see below), in row order
       shard-00000.images.npy  images: (N, H, W, 3) uint8, row i = line i of the JSONL (only when
                               the demos have frames); a plain ``.npy`` so readers memory-map it
+      shard-00000.wrist.npy   wrist images: (N, H, W, 3) uint8, row i = line i (only when the demos
+                              have wrist frames and ``wrist=True``); memory-mapped as well
 
 A JSONL record: ``row``, ``demo``, ``frame`` (source frame of the image), ``kind`` (``"forward"`` or
 ``"rewind"``), ``step`` (index in its sequence), ``instruction``, ``text`` (the target answer,
 ``format_plan`` output), ``plan`` (``Plan.to_dict()``: the structured labels), ``actions`` (the
 ``K x 7`` chunk, also when the text leaves it out), ``action_valid`` (real rows of the chunk; the
-rest is padding) and ``meta`` (the episode's extras).
+rest is padding) and ``meta`` (the episode's extras). When the demos have depth maps, ``plan.depth``
+(and the text's ``<DEPTH_START>...<DEPTH_END>`` sentence) holds the ``G * G`` depth codes of the
+record's frame (:mod:`spr_reference.curation.depth`); otherwise it is ``null``.
 
 Shard ``s`` holds demos ``s * demos_per_shard .. (s + 1) * demos_per_shard - 1`` of the input. Each
 shard file is written to a temporary name and moved into place with ``os.replace``; the manifest is
@@ -128,6 +132,7 @@ def write_records(
     demos_per_shard: int = 8,
     progress: bool = True,
     skip_bad_demos: bool = False,
+    wrist: bool = True,
 ) -> WriteSummary:
     """Curate ``episodes`` into shards under ``out_dir``, resuming a previous run.
 
@@ -140,6 +145,7 @@ def write_records(
         progress: show a tqdm progress bar.
         skip_bad_demos: leave out a demo that cannot be curated (logged, and listed under the shard's
             ``skipped`` in the manifest) instead of raising.
+        wrist: store the episodes' wrist frames (when they have them) in ``shard-XXXXX.wrist.npy``.
 
     Raises:
         CurationError: a demo cannot be curated (the message names demo and frame), or the folder
@@ -175,6 +181,7 @@ def write_records(
             continue
         lines: list[str] = []
         images: list[NDArray[np.uint8]] = []
+        wrists: list[NDArray[np.uint8]] = []
         skipped_demos: dict[str, str] = {}
         for episode in batch:
             try:
@@ -206,14 +213,19 @@ def write_records(
                     raise CurationError(f"meta is not JSON-serialisable: {err}", demo=rec.demo) from None
                 if episode.frames is not None:
                     images.append(episode.frames[rec.frame])
+                if wrist and episode.wrist_frames is not None:
+                    wrists.append(episode.wrist_frames[rec.frame])
             bar.update(1)
         if images and len(images) != len(lines):
             raise CurationError(f"shard {name} mixes demos with and without frames", demo=demos[0])
+        if wrists and len(wrists) != len(lines):
+            raise CurationError(f"shard {name} mixes demos with and without wrist frames", demo=demos[0])
         files = {f"{name}.jsonl": _atomic_write(out / f"{name}.jsonl", _jsonl(lines))}
-        if images:
-            buffer = io.BytesIO()
-            np.save(buffer, np.stack(images))
-            files[f"{name}.images.npy"] = _atomic_write(out / f"{name}.images.npy", buffer.getvalue())
+        for suffix, stack in (("images", images), ("wrist", wrists)):
+            if stack:
+                buffer = io.BytesIO()
+                np.save(buffer, np.stack(stack))
+                files[f"{name}.{suffix}.npy"] = _atomic_write(out / f"{name}.{suffix}.npy", buffer.getvalue())
         manifest["shards"][name] = {
             "demos": demos,
             "records": len(lines),
@@ -257,6 +269,7 @@ class Record:
         action_valid: real rows of the action chunk.
         actions: the ``(K, 7)`` float64 action chunk (padded past the episode end).
         meta: the episode's extras.
+        wrist_image: the ``(H, W, 3)`` uint8 wrist frame, or ``None`` when none was stored.
     """
 
     image: NDArray[np.uint8] | None
@@ -270,13 +283,14 @@ class Record:
     action_valid: int
     actions: NDArray[np.float64]
     meta: dict[str, Any]
+    wrist_image: NDArray[np.uint8] | None = None
 
 
 class RecordDataset:
     """Random access to the records of an output folder (only shards the manifest lists).
 
-    All JSONL lines are read at construction; images are memory-mapped, so a shuffled
-    ``__getitem__`` reads only the frame it returns.
+    All JSONL lines are read at construction; images (and wrist images) are memory-mapped, so a
+    shuffled ``__getitem__`` reads only the frames it returns.
 
     Example:
         >>> ds = RecordDataset("out/")  # doctest: +SKIP
@@ -300,22 +314,24 @@ class RecordDataset:
                         self._rows.append((s, json.loads(line)))
                     except json.JSONDecodeError as err:
                         raise CurationError(f"{path}:{number}: not valid JSON ({err.msg})") from None
-        self._images_of: dict[int, NDArray[np.uint8] | None] = {}
+        self._arrays: dict[tuple[int, str], NDArray[np.uint8] | None] = {}
 
     def __len__(self) -> int:
         return len(self._rows)
 
-    def _images(self, shard: int) -> NDArray[np.uint8] | None:
-        if shard not in self._images_of:  # memory-mapped: random access reads one frame
-            path = self.root / f"{self._shards[shard]}.images.npy"
-            self._images_of[shard] = np.load(path, mmap_mode="r") if path.exists() else None
-        return self._images_of[shard]
+    def _frames(self, shard: int, suffix: str) -> NDArray[np.uint8] | None:
+        key = (shard, suffix)
+        if key not in self._arrays:  # memory-mapped: random access reads one frame
+            path = self.root / f"{self._shards[shard]}.{suffix}.npy"
+            self._arrays[key] = np.load(path, mmap_mode="r") if path.exists() else None
+        return self._arrays[key]
 
     def __getitem__(self, index: int) -> Record:
         if not -len(self) <= index < len(self):
             raise IndexError(f"record index must be in [0, {len(self)}), actual value: {index}")
         shard, row = self._rows[index]
-        images = self._images(shard)
+        images = self._frames(shard, "images")
+        wrists = self._frames(shard, "wrist")
         return Record(
             image=None if images is None else np.array(images[row["row"]]),
             text=row["text"],
@@ -328,6 +344,7 @@ class RecordDataset:
             action_valid=row["action_valid"],
             actions=np.asarray(row["actions"], dtype=np.float64),
             meta=row["meta"],
+            wrist_image=None if wrists is None else np.array(wrists[row["row"]]),
         )
 
 

@@ -24,6 +24,7 @@ __all__ = [
     "ActionStats",
     "Sample",
     "SampleSource",
+    "check_sample",
     "synthetic_samples",
     "variant_plan",
 ]
@@ -105,6 +106,32 @@ class ActionStats:
         """Statistics from :meth:`to_dict` output."""
         return cls(
             tuple(map(float, data["q01"])), tuple(map(float, data["q99"])), tuple(map(bool, data["mask"]))
+        )
+
+
+def check_sample(sample: Sample, *, depth_tokens: int, wrist: bool) -> None:
+    """Check that ``sample`` carries what a model with ``depth_tokens`` depth codes (and a wrist
+    camera, if ``wrist``) learns from.
+
+    A model without depth tokens ignores a sample's depth codes; a model with them needs exactly
+    ``depth_tokens`` codes in every sample's plan.
+
+    Raises:
+        ValueError: the number of depth codes differs, or the wrist image is missing; the message
+            names the expected and the actual value.
+    """
+    if depth_tokens:
+        actual = 0 if sample.plan.depth is None else len(sample.plan.depth)
+        if actual != depth_tokens:
+            hint = "" if actual else " (curate demos recorded with `spr collect --depth`)"
+            raise ValueError(
+                f"the answer spec expects {depth_tokens} depth codes (model.answer.depth_tokens), "
+                f"the sample's plan has {actual}{hint}"
+            )
+    if wrist and sample.wrist_image is None:
+        raise ValueError(
+            "the model config has wrist: true but the sample has no wrist image "
+            "(curate demos recorded with `spr collect --wrist`, without --no-wrist)"
         )
 
 

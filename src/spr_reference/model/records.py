@@ -3,7 +3,9 @@
 The curated target text writes the action chunk as numbers; the model writes it as ``<ACT_k>``
 bins of the dataset's own q01/q99 statistics, so the adapter takes the continuous chunk from the
 structured labels (``Record.actions``, or ``plan.actions`` in older folders) and keeps the rest
-of the plan as the target.
+of the plan as the target: the count, subtasks, trajectory and, when the demos were recorded with
+depth (``spr collect --depth``, ``spr curate --depth-grid G``), the ``G * G`` depth codes. The wrist
+frame (``spr collect --wrist``) becomes ``Sample.wrist_image`` when the folder stores one.
 """
 
 from __future__ import annotations
@@ -47,8 +49,10 @@ def samples_from_records(path: str | Path) -> Iterator[Sample]:
             raise ModelError(f"{where} has no actions: curate without --no-text-actions")
         plan = Plan(count=rec.plan.count, subtasks=rec.plan.subtasks, trajectory=rec.plan.trajectory,
                     depth=rec.plan.depth)  # fmt: skip
+        wrist = getattr(rec, "wrist_image", None)
         yield Sample(
             image=np.asarray(rec.image, dtype=np.uint8),
+            wrist_image=None if wrist is None else np.asarray(wrist, dtype=np.uint8),
             instruction=rec.instruction,
             plan=plan,
             actions=np.asarray(actions, dtype=np.float64),

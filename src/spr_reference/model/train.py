@@ -24,7 +24,7 @@ import torch.nn.functional as F
 from progress_monitor.actions import BIN_CENTERS
 from spr_reference.model.checkpoint import load_checkpoint, load_optimizer, optimizer_path, save_checkpoint
 from spr_reference.model.config import TrainConfig
-from spr_reference.model.data import ActionStats, Sample, variant_plan
+from spr_reference.model.data import ActionStats, Sample, check_sample, variant_plan
 from spr_reference.model.errors import ModelError, TokenizerError
 from spr_reference.model.grammar import ACT, COUNT, Grammar
 from spr_reference.model.network import SPRNet, resize_uint8
@@ -98,6 +98,7 @@ def encode_samples(
     instructions, answers, slots, choices, rewind = [], [], [], [], []
     for n, s in enumerate(samples):
         try:
+            check_sample(s, depth_tokens=spec.depth_tokens, wrist=wrist)
             plan = variant_plan(s.plan, variant, depth=spec.depth_tokens > 0)
             bins = None
             if spec.chunk:

@@ -6,6 +6,12 @@ view). LIBERO policies (OpenVLA, MolmoAct, SPR) see those images *turned 180 deg
 every projected point refers to that orientation. Coordinates are ``x`` = column, ``y`` = row, with
 ``(0, 0)`` the top-left pixel of the turned image.
 
+**Depth.** :func:`render_with_depth` renders the policy image and its depth map in one MuJoCo
+render call; the depth map gets the same 180-degree turn, so ``depth[r, c]`` belongs to pixel
+``image[r, c]``. Depth is *metric*: the distance in metres along the camera's viewing axis (the
+``depth`` of :class:`ProjectedPoint`, not the Euclidean distance), converted from MuJoCo's normalised
+z-buffer with the model's clip planes (:func:`depth_to_metres`).
+
 **Model grid.** Plan points live on the 256 x 256 image the model sees: a point is reported both in
 pixels of the rendered image (floats, any size) and on that grid (integers in ``[0, 255]``,
 ``floor(col * 256 / width)``). A point behind the camera or outside the image is reported with
@@ -33,7 +39,9 @@ __all__ = [
     "IMAGE_ORIENTATION",
     "CameraModel",
     "ProjectedPoint",
+    "depth_to_metres",
     "project",
+    "render_with_depth",
     "to_policy_image",
 ]
 
@@ -47,6 +55,47 @@ COORD_MAX: Final = GRID_SIZE - 1
 def to_policy_image(raw: NDArray[Any]) -> NDArray[Any]:
     """Turn a raw (bottom-up) MuJoCo render into the policy orientation (rotated 180 degrees)."""
     return np.ascontiguousarray(raw[::-1, ::-1])
+
+
+def depth_to_metres(sim: Any, zbuffer: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
+    """Metric depth (metres along the viewing axis) of a normalised MuJoCo z-buffer in ``[0, 1]``.
+
+    The clip planes are ``znear * extent`` and ``zfar * extent`` of the model (``sim.model.vis.map``,
+    ``sim.model.stat.extent``), as in robosuite's ``camera_utils.get_real_depth_map`` (which asserts
+    instead of clipping).
+    """
+    extent = float(sim.model.stat.extent)
+    near = float(sim.model.vis.map.znear) * extent
+    far = float(sim.model.vis.map.zfar) * extent
+    z = np.clip(np.asarray(zbuffer, dtype=np.float64), 0.0, 1.0)
+    return np.asarray(near / (1.0 - z * (1.0 - near / far)), dtype=np.float32)
+
+
+def render_with_depth(
+    env: Any, camera: str | None = None, size: int | None = None
+) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+    """Render ``camera`` of a harness env (default: the policy camera) with its metric depth map.
+
+    One render call gives both; both come back in the policy orientation and untransformed (no
+    perturbation or image transform), the image equal to ``env.render(camera, size)``.
+
+    Args:
+        env: a :class:`~spr_reference.sim.env.SimEnv` (its ``sim`` and ``config`` are used).
+        camera: camera name (default ``env.config.camera``).
+        size: image side in pixels (default ``env.config.image_size``).
+
+    Returns:
+        ``(image, depth)``: ``(size, size, 3)`` uint8 and ``(size, size)`` float32 metres.
+    """
+    side = size or env.config.image_size
+    sim = env.sim
+    context = getattr(sim, "_render_context_offscreen", None)
+    if context is not None:
+        # As in SimEnv.render: with several envs in one process, another env's GL context may be
+        # current (robosuite 1.4 makes a context current only when it is created).
+        context.gl_ctx.make_current()
+    rgb, zbuffer = sim.render(camera_name=camera or env.config.camera, width=side, height=side, depth=True)
+    return to_policy_image(rgb), to_policy_image(depth_to_metres(sim, zbuffer))
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,7 +14,18 @@ Layout (``FORMAT = "spr-demos"``, ``FORMAT_VERSION = 1``)::
         obs/joint_pos      (N, 7)  float64
         obs/grip_pixel     (N, 2)  int16     grip site on the 256 grid (x, y); -1 when off-screen
         obs/agentview_image (N, H, W, 3) uint8   only when images were recorded
+        obs/agentview_depth (N, H, W)    float16  metric depth of the policy camera, metres along
+                                                  the viewing axis, same size and orientation as
+                                                  the policy image (``--depth``; float32 also read)
+        obs/eye_in_hand_image (N, H, W, 3) uint8  wrist camera ``robot0_eye_in_hand``, same size
+                                                  and orientation as the policy image (``--wrist``)
     /failed/demo_<i>           the same, for kept failures (``keep_failed``)
+
+The depth and wrist datasets are optional: files without them (every file written before they
+existed) read as before, and the reader checks them when present (shape, dtype, finite positive
+depth, the policy image's size). Depth is rendered in the same MuJoCo call as the policy image
+(:func:`spr_reference.sim.camera.render_with_depth`); float16 keeps about 1-2 mm of resolution
+below 2.5 m.
 
 Files are written to a temporary name in the same folder and moved into place at the end, so a
 crash never leaves a half-written file under the final name.
@@ -37,14 +48,18 @@ from typing import TYPE_CHECKING, Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from spr_reference.sim.camera import IMAGE_ORIENTATION
+from spr_reference.sim.camera import IMAGE_ORIENTATION, render_with_depth
 
 if TYPE_CHECKING:
     from spr_reference.sim.env import Observation, SimEnv
 
 __all__ = [
+    "DEPTH_KEY",
     "FORMAT",
     "FORMAT_VERSION",
+    "IMAGE_KEY",
+    "WRIST_CAMERA",
+    "WRIST_KEY",
     "Demo",
     "DemoFile",
     "DemoFileError",
@@ -57,6 +72,11 @@ FORMAT: Final = "spr-demos"
 FORMAT_VERSION: Final = 1
 _OBS_WIDTHS: Final = {"eef_pos": 3, "eef_quat": 4, "gripper_qpos": 2, "joint_pos": 7, "grip_pixel": 2}
 IMAGE_KEY: Final = "agentview_image"
+DEPTH_KEY: Final = "agentview_depth"
+WRIST_KEY: Final = "eye_in_hand_image"
+WRIST_CAMERA: Final = "robot0_eye_in_hand"
+_FRAME_KEYS: Final = (IMAGE_KEY, DEPTH_KEY, WRIST_KEY)
+_DEPTH_DTYPES: Final = (np.dtype(np.float16), np.dtype(np.float32))
 
 
 def _h5py() -> Any:
@@ -122,18 +142,30 @@ class DemoRecorder:
 
     Args:
         image_size: also record the policy image at this size each step (0: no images).
+        depth: also record the policy camera's metric depth (float16 metres), rendered in the same
+            call as the image; needs ``image_size``.
+        wrist: also record the wrist camera (``robot0_eye_in_hand``) at ``image_size``.
     """
 
     image_size: int = 0
+    depth: bool = False
+    wrist: bool = False
     states: list[NDArray[np.float64]] = field(default_factory=list)
     actions: list[NDArray[np.float64]] = field(default_factory=list)
     obs: dict[str, list[NDArray[Any]]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.image_size < 0:
+            raise ValueError(f"image_size must be >= 0, actual value: {self.image_size}")
+        for name in ("depth", "wrist"):
+            if getattr(self, name) and not self.image_size:
+                raise ValueError(f"{name}=True needs image_size > 0, actual value: {self.image_size}")
 
     def __call__(self, env: SimEnv, observation: Observation, action: NDArray[np.float64] | None) -> None:
         if action is None:
             self.states.clear()
             self.actions.clear()
-            self.obs = {key: [] for key in (*_OBS_WIDTHS, IMAGE_KEY)}
+            self.obs = {key: [] for key in (*_OBS_WIDTHS, *_FRAME_KEYS)}
         else:
             self.actions.append(np.asarray(action, dtype=np.float64))
         # Store the state/observation *before* the next action; the runner calls after the reset
@@ -149,8 +181,14 @@ class DemoRecorder:
         }
         for key, value in values.items():
             self.obs[key].append(np.asarray(value))
-        if self.image_size:
+        if self.depth:
+            image, depth = render_with_depth(env, size=self.image_size)
+            self.obs[IMAGE_KEY].append(image)
+            self.obs[DEPTH_KEY].append(depth.astype(np.float16))
+        elif self.image_size:
             self.obs[IMAGE_KEY].append(env.render(size=self.image_size))
+        if self.wrist:
+            self.obs[WRIST_KEY].append(env.render(WRIST_CAMERA, size=self.image_size))
 
     def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[str, NDArray[Any]]]:
         """``states``, ``actions`` and ``obs`` arrays aligned on the N executed actions."""
@@ -246,7 +284,7 @@ class DemoWriter:
         group_obs = demo.create_group("obs")
         for key, value in obs.items():
             options = (
-                {"compression": "gzip", "chunks": (1, *value.shape[1:])} if key == IMAGE_KEY and n else {}
+                {"compression": "gzip", "chunks": (1, *value.shape[1:])} if key in _FRAME_KEYS and n else {}
             )
             group_obs.create_dataset(key, data=value, **options)
         if group == "data":
@@ -319,6 +357,8 @@ def _read_demo(path: str | os.PathLike[str], where: str, group: Any) -> Demo:
             f"must be uint8 (N, H, W, 3), actual: {images.shape} {images.dtype}",
         )
         obs[IMAGE_KEY] = np.asarray(images[()])
+    for key, value in _read_optional_frames(path, where, group["obs"], n, obs.get(IMAGE_KEY)).items():
+        obs[key] = value
     return Demo(
         name=where.rsplit("/", 1)[-1],
         states=states,
@@ -329,6 +369,54 @@ def _read_demo(path: str | os.PathLike[str], where: str, group: Any) -> Demo:
         init_state=int(attrs["init_state"]),
         instruction=str(attrs["instruction"]),
     )
+
+
+def _read_optional_frames(
+    path: str | os.PathLike[str], where: str, group: Any, n: int, images: NDArray[np.uint8] | None
+) -> dict[str, NDArray[Any]]:
+    """The depth and wrist datasets of one demo's ``obs`` group, validated (absent ones left out)."""
+    out: dict[str, NDArray[Any]] = {}
+    size = None if images is None else tuple(images.shape[1:3])
+    if DEPTH_KEY in group:
+        depth = group[DEPTH_KEY]
+        at = f"{where}/obs/{DEPTH_KEY}"
+        _check(
+            depth.ndim == 3 and depth.shape[0] == n and depth.dtype in _DEPTH_DTYPES,
+            path,
+            at,
+            f"must be float16 or float32 ({n}, H, W), actual: {depth.shape} {depth.dtype}",
+        )
+        _check(
+            size is None or tuple(depth.shape[1:]) == size,
+            path,
+            at,
+            f"must match the policy image size {size}, actual: {tuple(depth.shape[1:])}",
+        )
+        values = np.asarray(depth[()])
+        _check(
+            bool(np.all(np.isfinite(values)) and np.all(values > 0)),
+            path,
+            at,
+            "must hold finite positive distances (metres)",
+        )
+        out[DEPTH_KEY] = values
+    if WRIST_KEY in group:
+        wrist = group[WRIST_KEY]
+        at = f"{where}/obs/{WRIST_KEY}"
+        _check(
+            wrist.ndim == 4 and wrist.shape[0] == n and wrist.shape[3] == 3 and wrist.dtype == np.uint8,
+            path,
+            at,
+            f"must be uint8 ({n}, H, W, 3), actual: {wrist.shape} {wrist.dtype}",
+        )
+        _check(
+            size is None or tuple(wrist.shape[1:3]) == size,
+            path,
+            at,
+            f"must match the policy image size {size}, actual: {tuple(wrist.shape[1:3])}",
+        )
+        out[WRIST_KEY] = np.asarray(wrist[()])
+    return out
 
 
 def read_demos(path: str | os.PathLike[str]) -> DemoFile:
