@@ -14,6 +14,8 @@ KINDS = {
     "light": "lighting",
     "background": "surface_color",
     "layout": "object_layout",
+    "distractor": "distractor",
+    "texture": "surface_texture",
     "language": "paraphrase",
     "noise": "image_noise",
     "blur": "image_blur",

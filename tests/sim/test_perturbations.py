@@ -8,6 +8,7 @@ import pytest
 from spr_reference.sim.env import SimEnv
 from spr_reference.sim.perturbations import (
     CameraPose,
+    Distractor,
     ImageBlur,
     ImageNoise,
     Lighting,
@@ -16,6 +17,7 @@ from spr_reference.sim.perturbations import (
     PerturbationSet,
     RobotInitJoints,
     SurfaceColor,
+    SurfaceTexture,
 )
 
 pytestmark = pytest.mark.sim
@@ -25,7 +27,9 @@ ALL = (
     RobotInitJoints(norm=0.1),
     Lighting(),
     SurfaceColor(),
+    SurfaceTexture(),
     ObjectLayout(shift=0.03),
+    Distractor(),
     Paraphrase(),
     ImageNoise(sigma=6),
     ImageBlur(sigma=0.8),
@@ -60,7 +64,9 @@ def test_each_perturbation_changes_the_episode(lift_env: SimEnv, spec: object) -
     lift_env.set_perturbations(None)
     changed = (not np.array_equal(state, p_state), not np.array_equal(image, p_image), text != p_text)
     assert any(changed), spec
-    if isinstance(spec, (CameraPose, Lighting, SurfaceColor, ImageNoise, ImageBlur)):
+    if isinstance(
+        spec, (CameraPose, Lighting, SurfaceColor, SurfaceTexture, Distractor, ImageNoise, ImageBlur)
+    ):
         assert changed[1]  # the policy image changes
     if isinstance(spec, Paraphrase):
         assert p_text != text and "cube" in p_text

@@ -11,6 +11,8 @@ suite              harness specs (``spr_reference.sim.perturbations`` / ``faults
 ``light``          ``Lighting()`` (harness defaults)
 ``background``     ``SurfaceColor()``
 ``layout``         ``ObjectLayout(shift=0.03)``
+``distractor``     ``Distractor()``: one extra box (seeded colour, size, yaw) at a free spot in view
+``texture``        ``SurfaceTexture()``: table and floor textures swapped for procedural ones
 ``language``       ``Paraphrase()``
 ``noise``          ``ImageNoise(sigma=8)``
 ``blur``           ``ImageBlur(sigma=1)``
@@ -78,8 +80,9 @@ def _faults(kinds: tuple[str, ...]) -> Callable[[int, int], tuple[Any, tuple[Any
 
 
 def _sim_specs() -> dict[str, Callable[[int, int], tuple[Any, tuple[Any, ...]]]]:
-    from spr_reference.sim import (
+    from spr_reference.sim.perturbations import (
         CameraPose,
+        Distractor,
         ImageBlur,
         ImageNoise,
         Lighting,
@@ -87,6 +90,7 @@ def _sim_specs() -> dict[str, Callable[[int, int], tuple[Any, tuple[Any, ...]]]]
         Paraphrase,
         RobotInitJoints,
         SurfaceColor,
+        SurfaceTexture,
     )
 
     return {
@@ -95,6 +99,8 @@ def _sim_specs() -> dict[str, Callable[[int, int], tuple[Any, tuple[Any, ...]]]]
         "light": _perturb(Lighting),
         "background": _perturb(SurfaceColor),
         "layout": _perturb(lambda: ObjectLayout(shift=0.03)),
+        "distractor": _perturb(Distractor),
+        "texture": _perturb(SurfaceTexture),
         "language": _perturb(Paraphrase),
         "noise": _perturb(lambda: ImageNoise(sigma=8)),
         "blur": _perturb(lambda: ImageBlur(sigma=1)),
@@ -110,6 +116,8 @@ SUITES: Final = (
     "light",
     "background",
     "layout",
+    "distractor",
+    "texture",
     "language",
     "noise",
     "blur",

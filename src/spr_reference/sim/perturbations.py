@@ -12,14 +12,21 @@ spec                        effect (applied at every reset, after the initial st
 :class:`RobotInitJoints`    a random offset of fixed norm on the 7 arm joints
 :class:`Lighting`           light intensity scaled, light direction tilted
 :class:`SurfaceColor`       table / floor / walls tinted a random colour (texture kept)
+:class:`SurfaceTexture`     table / floor / walls textures replaced by seeded procedural ones
+                            (checker, stripes, noise in two random colours)
 :class:`ObjectLayout`       free objects shifted by up to ``shift`` metres
+:class:`Distractor`         ``count`` extra boxes or cylinders (seeded colour, size, yaw) at
+                            free spots on the table, in reach and in the policy camera's view;
+                            the env rebuilds its model with them (see :class:`Distractor`)
 :class:`Paraphrase`         the instruction reworded (seeded choice among rewrites)
 :class:`ImageNoise`         Gaussian pixel noise on the policy image
 :class:`ImageBlur`          Gaussian blur of the policy image
 ==========================  ===============================================================
 
 A :class:`PerturbationSet` composes specs with a seed; for a given seed and initial state every
-reset yields the same state, image noise included.
+reset yields the same state, image noise included. Model edits (``touches_model``) are undone at
+the next reset; a :class:`Distractor` changes the model's structure, so attaching a set with one
+rebuilds the env's model once (and attaching one without it rebuilds the base model).
 
 Example:
     >>> pset = PerturbationSet(seed=3, items=[CameraPose(max_yaw_deg=10), ImageNoise(sigma=4)])
@@ -35,7 +42,7 @@ from typing import TYPE_CHECKING, Annotated, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy.ndimage import gaussian_filter
 from scipy.spatial.transform import Rotation
 
@@ -44,6 +51,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CameraPose",
+    "Distractor",
     "ImageBlur",
     "ImageNoise",
     "Lighting",
@@ -53,6 +61,7 @@ __all__ = [
     "PerturbationSpec",
     "RobotInitJoints",
     "SurfaceColor",
+    "SurfaceTexture",
 ]
 
 
@@ -176,6 +185,37 @@ class SurfaceColor(_Spec):
                     model.geom_rgba[g, :3] = model.geom_rgba[g, :3] * tint[:3]
 
 
+class SurfaceTexture(_Spec):
+    """Replace the textures of the table, floor or walls by seeded procedural ones.
+
+    Each surface draws a pattern among ``patterns`` (checkerboard, stripes at a random angle or
+    blotchy noise), two colours and a cell count in ``cells``; the pattern is written into the
+    colour texture of every material of the geoms named like the surface and uploaded to the
+    renderer. Surfaces whose materials have no texture are left alone (:class:`SurfaceColor`
+    tints those). The original textures come back at the next reset.
+    """
+
+    kind: Literal["surface_texture"] = "surface_texture"
+    touches_model: ClassVar[bool] = True
+    surfaces: tuple[Literal["table", "floor", "wall"], ...] = ("table", "floor")
+    patterns: tuple[Literal["checker", "stripes", "noise"], ...] = Field(
+        ("checker", "stripes", "noise"), min_length=1
+    )
+    cells: tuple[int, int] = (3, 12)
+
+    def apply(self, env: SimEnv, rng: np.random.Generator) -> None:
+        from spr_reference.sim.textures import procedural_texture, surface_textures
+
+        low, high = sorted(self.cells)
+        for surface in self.surfaces:
+            pattern = self.patterns[int(rng.integers(len(self.patterns)))]
+            colours = rng.uniform(0.05, 1.0, size=(2, 3))
+            cells = int(rng.integers(max(low, 1), max(high, 1) + 1))
+            for tex in surface_textures(env.sim.model, surface):
+                h, w, _ = env.texture_shape(tex)
+                env.write_texture(tex, procedural_texture(pattern, h, w, colours, cells, rng))
+
+
 class ObjectLayout(_Spec):
     """Shift free objects horizontally by a random offset of at most ``shift`` metres.
 
@@ -194,6 +234,49 @@ class ObjectLayout(_Spec):
             radius = self.shift * math.sqrt(rng.uniform())
             angle = rng.uniform(0, 2 * math.pi)
             env.move_object(name, np.array([radius * math.cos(angle), radius * math.sin(angle)]), lift=0.002)
+
+
+class Distractor(_Spec):
+    """Put ``count`` extra objects, not part of the task, at free spots on the table.
+
+    The objects are robosuite primitives (``shape`` ``"box"``: half-extents ``half_size``;
+    ``"cylinder"``: radius ``half_size[0]``, half-height ``half_size[2]``) with their own free
+    joints, so the env's model is rebuilt with them when a set holding this spec is attached
+    (``env.set_perturbations``); the base layout's initial states are mapped onto the larger
+    model by joint name. At each reset every distractor gets a seeded colour, a size scale drawn
+    in ``scale``, a yaw, and a spot ``clearance`` m from the task objects, fixtures and goal
+    regions, within ``spread`` m of the task objects' centre, on the support they rest on, within
+    reach and in the policy camera's view (:mod:`spr_reference.sim.distractor`). It is not one
+    of ``env.object_names``: goals, success checks and the expert ignore it.
+    """
+
+    kind: Literal["distractor"] = "distractor"
+    touches_model: ClassVar[bool] = True
+    shape: Literal["box", "cylinder"] = "box"
+    half_size: tuple[float, float, float] = (0.022, 0.022, 0.03)
+    count: int = Field(1, ge=1, le=4)
+    scale: tuple[float, float] = (0.8, 1.25)
+    friction: float = Field(1.0, gt=0, le=5)
+    density: float = Field(500.0, gt=0, le=20_000)
+    clearance: float = Field(0.06, ge=0, le=0.5)
+    spread: float = Field(0.3, gt=0, le=1.0)
+
+    @model_validator(mode="after")
+    def _positive_sizes(self) -> Distractor:
+        if min(self.half_size) <= 0 or max(self.half_size) > 0.15:
+            raise ValueError(f"half_size must be in (0, 0.15] m, actual value: {self.half_size}")
+        if min(self.scale) <= 0:
+            raise ValueError(f"scale must be > 0, actual value: {self.scale}")
+        return self
+
+    def model_key(self) -> tuple[object, ...]:
+        """What the MJCF depends on: equal keys share one built model."""
+        return (self.shape, self.half_size, self.count, self.friction, self.density)
+
+    def apply(self, env: SimEnv, rng: np.random.Generator) -> None:
+        from spr_reference.sim.distractor import place_distractors
+
+        place_distractors(env, self, rng)
 
 
 _REWRITES: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -245,7 +328,9 @@ PerturbationSpec = Annotated[
     | RobotInitJoints
     | Lighting
     | SurfaceColor
+    | SurfaceTexture
     | ObjectLayout
+    | Distractor
     | Paraphrase
     | ImageNoise
     | ImageBlur,
@@ -267,11 +352,26 @@ class PerturbationSet(BaseModel):
     seed: int = Field(0, ge=0)
     items: tuple[PerturbationSpec, ...] = ()
 
+    @model_validator(mode="after")
+    def _one_distractor(self) -> PerturbationSet:
+        kinds = [item.kind for item in self.items]
+        if kinds.count("distractor") > 1:
+            raise ValueError(
+                "a PerturbationSet holds at most one Distractor (use its count for more objects), "
+                f"actual number: {kinds.count('distractor')}"
+            )
+        return self
+
+    @property
+    def distractor(self) -> Distractor | None:
+        """The set's :class:`Distractor`, if any (it shapes the env's model)."""
+        return next((item for item in self.items if isinstance(item, Distractor)), None)
+
     def generators(self, episode_key: int) -> list[np.random.Generator]:
         """One generator per item for the episode keyed ``episode_key`` (the initial state)."""
         return [np.random.default_rng([self.seed, episode_key, k]) for k in range(len(self.items))]
 
     @property
     def touches_model(self) -> bool:
-        """Whether some item edits the MuJoCo model (camera, lights, materials)."""
+        """Whether some item edits the MuJoCo model (camera, lights, materials, textures, distractors)."""
         return any(item.touches_model for item in self.items)

@@ -1,0 +1,108 @@
+"""The edits perturbations make to an env's MuJoCo model, and how they are undone.
+
+Two kinds: in-place edits of model fields (camera pose, lights, colours, a distractor's size and
+mass) and of textures, undone at every reset (:meth:`ModelEdits.restore`); and structural edits
+(distractor bodies with free joints), which need the model rebuilt from its MJCF
+(:meth:`ModelEdits.rebuild`) and the base layout's flattened states mapped onto it by joint name
+(:meth:`ModelEdits.expand`).
+"""
+
+from __future__ import annotations
+
+import gc
+from typing import TYPE_CHECKING, Any, Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from spr_reference.sim.build import MODEL_SEED, global_rng_seeded
+from spr_reference.sim.distractor import add_distractors, distractor_names
+from spr_reference.sim.state_map import ModelLayout, StateMap
+from spr_reference.sim.textures import TextureStore
+
+if TYPE_CHECKING:
+    from spr_reference.sim.perturbations import Distractor
+
+__all__ = ["MODEL_FIELDS", "ModelEdits"]
+
+MODEL_FIELDS: Final = (
+    "cam_pos",
+    "cam_quat",
+    "light_diffuse",
+    "light_dir",
+    "mat_rgba",
+    "geom_rgba",
+    "geom_size",
+    "geom_rbound",
+    "geom_aabb",
+    "body_mass",
+    "body_inertia",
+)
+"""Model fields perturbations edit in place; restored from the built model at every reset."""
+
+
+class ModelEdits:
+    """Bookkeeping of one env's model edits (see the module docstring)."""
+
+    def __init__(self, sim: Any) -> None:
+        self.base_layout: Final = ModelLayout.of(sim.model)
+        self.textures: Final = TextureStore()
+        self.distractor: Distractor | None = None  # the distractors built into the model
+        self.state_map: StateMap | None = None
+        self._base_xml: str | None = None
+        self._defaults: dict[str, NDArray[Any]] = {}
+        self.capture(sim)
+
+    def capture(self, sim: Any) -> None:
+        """Record the current model's fields as the values :meth:`restore` goes back to."""
+        self._defaults = {name: np.array(getattr(sim.model, name)) for name in MODEL_FIELDS}
+
+    def restore(self, sim: Any) -> None:
+        """Undo every in-place edit: model fields and textures."""
+        for name, value in self._defaults.items():
+            getattr(sim.model, name)[...] = value
+        self.textures.restore(sim)
+
+    @property
+    def distractor_bodies(self) -> tuple[str, ...]:
+        """Root bodies of the distractors in the model."""
+        count = self.distractor.count if self.distractor else 0
+        return tuple(distractor_names(k)[0] for k in range(count))
+
+    def needs_rebuild(self, distractor: Distractor | None) -> bool:
+        """Whether the model must be rebuilt to hold ``distractor`` (``None``: the base model)."""
+        return _model_key(distractor) != _model_key(self.distractor)
+
+    def rebuild(self, rs_env: Any, distractor: Distractor | None) -> None:
+        """Reload ``rs_env`` from its MJCF with ``distractor``'s bodies (``None``: without)."""
+        if self._base_xml is None:
+            self._base_xml = rs_env.model.get_xml()
+        xml = self._base_xml if distractor is None else add_distractors(self._base_xml, distractor)
+        with global_rng_seeded(MODEL_SEED):
+            rs_env.reset_from_xml_string(xml)
+        gc.collect()  # free the old renderer's GL context now, while EGL is up
+        self.textures.forget()  # the new model has the original textures
+        self.distractor = distractor
+        self.state_map = None if distractor is None else StateMap(self.base_layout, rs_env.sim.model)
+        self.capture(rs_env.sim)
+
+    def expand(self, state: NDArray[np.float64], current: NDArray[np.float64]) -> NDArray[np.float64]:
+        """A state for the current model: base-layout states get the distractors' joints from
+        ``current`` (the model's present state), at rest."""
+        if self.state_map is None:
+            return state
+        return self.state_map.expand(state, keep=current)
+
+    def set_body_poses(self, model: Any, pos: NDArray[np.float64], quat: NDArray[np.float64]) -> None:
+        """Write base-model body poses (LIBERO's fixture placements) into the current model."""
+        if self.state_map is None:
+            model.body_pos[...] = pos
+            model.body_quat[...] = quat
+        else:
+            src, dst = self.state_map.body_src, self.state_map.body_dst
+            model.body_pos[dst] = pos[src]
+            model.body_quat[dst] = quat[src]
+
+
+def _model_key(distractor: Distractor | None) -> tuple[object, ...] | None:
+    return None if distractor is None else distractor.model_key()
