@@ -89,6 +89,15 @@ def test_a_crashed_episode_is_recorded_with_its_error(
     assert load_records(tmp_path)[0]["status"] == "ok"
 
 
+def test_first_episode_shifts_the_initial_states_and_keeps_the_seeds(tmp_path: Path) -> None:
+    late = plan_jobs(_config(tmp_path, suites=["nominal"], policies=["expert"], episodes=3, first_episode=48))
+    full = plan_jobs(_config(tmp_path, suites=["nominal"], policies=["expert"], episodes=51))
+    assert [j.episode for j in late] == [48, 49, 50]
+    assert [(j.job_id, j.seed) for j in late] == [(j.job_id, j.seed) for j in full[48:]]
+    with pytest.raises(ValueError, match="first_episode must be >= 0, actual value: -1"):
+        plan_jobs(_config(tmp_path, first_episode=-1))
+
+
 def test_process_pool_runs_episodes_in_spawned_workers(tmp_path: Path) -> None:
     jobs = plan_jobs(_config(tmp_path, suites=["nominal"], policies=["expert", "expert+no-monitor"]))
     records = list(run_jobs(jobs, backend="process", workers=2))

@@ -33,6 +33,7 @@ def _run(args: argparse.Namespace) -> int:
         suites=_split(args.suite),
         policies=_split(args.policies),
         episodes=args.episodes,
+        first_episode=args.first_episode,
         out=args.out,
         seed=args.seed,
         max_steps=args.max_steps,
@@ -83,6 +84,8 @@ def add_eval_parser(commands: Any) -> argparse.ArgumentParser:
     p.add_argument("--suite", default="nominal", help="comma-separated suites (default nominal)")
     p.add_argument("--policies", default="spr", help="comma-separated policies (default spr)")
     p.add_argument("--episodes", type=int, default=50, help="episodes per cell (default 50)")
+    p.add_argument("--first-episode", type=int, default=0,
+                   help="first episode index; episode i starts from initial state i mod 50")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("results"), help="output folder (default results/)")
     p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     p.add_argument("--max-steps", type=int, default=None, help="step limit (default: the task's x factor)")

@@ -34,6 +34,8 @@ class EvalConfig:
         suites: suite names (see :mod:`spr_reference.eval.suites`).
         policies: policy names (see :mod:`spr_reference.eval.policies`).
         episodes: episodes per (task, suite, policy); episode ``i`` uses initial state ``i mod 50``.
+        first_episode: index of the first episode (``40`` with ``episodes=10``: initial states
+            40-49, e.g. the states a model was not trained on); seeds follow the index.
         out: the output folder.
         seed: the run seed (perturbation and fault seeds derive from it).
         max_steps: the step limit (``None``: the task's usual limit times ``steps_factor``).
@@ -50,6 +52,7 @@ class EvalConfig:
     suites: Sequence[str] = ("nominal",)
     policies: Sequence[str] = ("spr",)
     episodes: int = 50
+    first_episode: int = 0
     out: Path = Path("results")
     seed: int = 0
     max_steps: int | None = None
@@ -101,6 +104,8 @@ def plan_jobs(config: EvalConfig) -> list[EpisodeJob]:
 
     if config.episodes < 1:
         raise ValueError(f"episodes must be >= 1, actual value: {config.episodes}")
+    if config.first_episode < 0:
+        raise ValueError(f"first_episode must be >= 0, actual value: {config.first_episode}")
     for suite in config.suites:
         validate_suite(suite)
     jobs = []
@@ -124,7 +129,7 @@ def plan_jobs(config: EvalConfig) -> list[EpisodeJob]:
                         unavailable.add((policy, setup_task))
                         config.skipped.append(f"{setup_task} x {policy} (every suite): {err}")
                     continue
-                for episode in range(config.episodes):
+                for episode in range(config.first_episode, config.first_episode + config.episodes):
                     jobs.append(
                         EpisodeJob(
                             task=task,
