@@ -93,7 +93,7 @@ class ActionStats:
         a = np.asarray(actions, dtype=np.float64)
         low, high, mask = np.array(self.q01), np.array(self.q99), np.array(self.mask)
         scale = np.where(high > low, high - low, 1.0)
-        normalised = np.where(mask, 2.0 * (a - low) / scale - 1.0, a)
+        normalised = np.asarray(np.where(mask, 2.0 * (a - low) / scale - 1.0, a), dtype=np.float64)
         bins = np.digitize(np.clip(normalised, -1.0, 1.0), _EDGES) - 1
         return np.clip(bins, 0, 254).astype(np.int64)
 
