@@ -102,5 +102,23 @@ def test_the_shipped_lift_checkpoint_loads_and_answers() -> None:
     image = np.full((128, 128, 3), 120, dtype=np.uint8)
     out = policy(image, "pick up the red cube")
     assert out.plan.count is not None and out.actions.shape == (8, 7)
-    with pytest.raises(KeyError, match=re.escape("shipped: ['lift']")):
-        SPRPolicy.pretrained("stack")
+    with pytest.raises(KeyError, match=re.escape("no shipped checkpoint for task 'push', variant 'full'")):
+        SPRPolicy.pretrained("push")
+    with pytest.raises(KeyError, match=re.escape("shipped: ['lift:full', 'lift:baseline'")):
+        SPRPolicy.pretrained("stack", "baseline")
+
+
+def test_every_listed_shipped_checkpoint_exists_with_its_variant() -> None:
+    from spr_reference.model.checkpoint import load_checkpoint
+    from spr_reference.model.policy import PRETRAINED, pretrained_path
+
+    if not pretrained_path("lift").is_file():
+        pytest.skip("no shipped checkpoint in this checkout")
+    for task, variants in PRETRAINED.items():
+        for variant in variants:
+            ckpt = load_checkpoint(pretrained_path(task, variant))
+            assert ckpt.info["variant"] == variant, (task, variant)
+            assert pretrained_path(task, variant).stat().st_size < 8_000_000
+    folder = pretrained_path("lift").parent
+    listed = {pretrained_path(t, v).name for t, vs in PRETRAINED.items() for v in vs}
+    assert {p.name for p in folder.glob("*.safetensors")} == listed

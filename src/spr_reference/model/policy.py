@@ -27,15 +27,30 @@ from spr_reference.model.tokenizer import SPRTokenizer, token_to_bin
 
 __all__ = ["PRETRAINED", "SPROutput", "SPRPolicy", "pretrained_path"]
 
-PRETRAINED: tuple[str, ...] = ("lift",)
-"""Tasks with a checkpoint shipped in ``spr_reference/model/checkpoints/``."""
+PRETRAINED: dict[str, tuple[str, ...]] = {
+    "lift": ("full", "baseline", "no_rewind"),
+    "stack": ("full",),
+}
+"""Checkpoints shipped in ``spr_reference/model/checkpoints/``: task (or suite) -> training variants.
+
+Files are ``<task>.safetensors`` (variant ``full``) and ``<task>-<variant>.safetensors``; a
+suite's multi-task model (``libero_object``) serves each of its tasks (``libero_object/3``).
+"""
 
 
-def pretrained_path(task: str = "lift") -> Path:
-    """Path of the shipped checkpoint of ``task``; ``KeyError`` lists the shipped tasks."""
-    if task not in PRETRAINED:
-        raise KeyError(f"no shipped checkpoint for task {task!r}; shipped: {list(PRETRAINED)}")
-    return Path(__file__).resolve().parent / "checkpoints" / f"{task}.safetensors"
+def pretrained_path(task: str = "lift", variant: str = "full") -> Path:
+    """Path of the shipped checkpoint of ``task`` and ``variant``.
+
+    Raises:
+        KeyError: nothing ships for that task or variant; the message lists what does.
+    """
+    name = task if task in PRETRAINED else task.split("/", 1)[0]
+    variant = variant.replace("-", "_")
+    if name not in PRETRAINED or variant not in PRETRAINED[name]:
+        shipped = [f"{t}:{v}" for t, vs in PRETRAINED.items() for v in vs]
+        raise KeyError(f"no shipped checkpoint for task {task!r}, variant {variant!r}; shipped: {shipped}")
+    suffix = "" if variant == "full" else f"-{variant}"
+    return Path(__file__).resolve().parent / "checkpoints" / f"{name}{suffix}.safetensors"
 
 
 @dataclass(frozen=True)
@@ -90,13 +105,16 @@ class SPRPolicy:
         return cls(load_checkpoint(path), threads=threads)
 
     @classmethod
-    def pretrained(cls, task: str = "lift", *, threads: int | None = 1) -> SPRPolicy:
-        """The checkpoint shipped inside the package for ``task`` (see ``docs/model.md``).
+    def pretrained(cls, task: str = "lift", variant: str = "full", *, threads: int | None = 1) -> SPRPolicy:
+        """The checkpoint shipped inside the package for ``task`` (see ``docs/model.md`` section 8).
+
+        ``variant``: ``full`` (the SPR model), or ``baseline`` / ``no_rewind`` where they ship
+        (:data:`PRETRAINED`).
 
         Raises:
-            KeyError: no checkpoint ships for ``task``; the message lists those that do.
+            KeyError: no checkpoint ships for ``task`` / ``variant``; the message lists those that do.
         """
-        path = pretrained_path(task)
+        path = pretrained_path(task, variant)
         return cls.from_checkpoint(path, threads=threads)
 
     def reset(self) -> None:
