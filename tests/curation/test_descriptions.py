@@ -44,6 +44,19 @@ def test_templates(goals: tuple[GoalSpec, ...], kinds: list[str], expected: list
     assert all(description_problem(d) is None for d in expected)
 
 
+def test_a_successful_episode_may_end_holding_the_object_at_its_goal() -> None:
+    goals = (GoalSpec("in", "salad dressing", "basket"),)
+    segments = (Segment(0, 9, kind="grasp"), Segment(10, 19, kind="hold"))
+    out = TemplateDescriber().describe(_ep(*goals), segments)
+    assert [s.description for s in out] == ["pick up the salad dressing", "place it in the basket"]
+    failed = Episode("demo_2", "do it", np.zeros((20, 7)), task=TaskStructure(goals), meta={"success": False})
+    with pytest.raises(CurationError, match="subtask 1 is a hold but the task expects a release here"):
+        TemplateDescriber().describe(failed, segments)
+    early = (Segment(0, 4, kind="hold"), Segment(5, 9, kind="release"))
+    with pytest.raises(CurationError, match="subtask 0 is a hold but the task expects a grasp here"):
+        TemplateDescriber().describe(_ep(*goals), early)
+
+
 def test_annotated_description_is_kept() -> None:
     segments = (Segment(0, 3, "grab the bowl", kind="annotated"), Segment(4, 9, kind="release"))
     out = TemplateDescriber().describe(_ep(GoalSpec("on", "bowl", "plate")), segments)

@@ -102,7 +102,7 @@ class TemplateDescriber:
             )
         for i in missing:
             kind, goal = expected[i]
-            if segments[i].kind not in (kind, "annotated"):
+            if not _fits(segments[i].kind, kind, last=i == len(segments) - 1, episode=episode):
                 raise CurationError(
                     f"subtask {i} is a {segments[i].kind} but the task expects a {kind} here",
                     demo=episode.demo_id,
@@ -119,3 +119,16 @@ class TemplateDescriber:
         if problem is not None:
             raise CurationError(f"description of subtask {index} {problem}: {text!r}", demo=episode.demo_id)
         return text
+
+
+def _fits(found: str, expected: str, *, last: bool, episode: Episode) -> bool:
+    """Whether a segment of kind ``found`` can be the subtask of kind ``expected``.
+
+    A final ``hold`` counts as the final ``release`` of a successful episode: the episode stops at
+    the first success, which for "place it in the basket" can come while the object is still
+    held inside the basket, before the gripper opens.
+    """
+    if found in (expected, "annotated"):
+        return True
+    succeeded = episode.meta.get("success", True) is not False
+    return found == "hold" and expected == "release" and last and succeeded
