@@ -40,6 +40,7 @@ __all__ = [
     "CameraModel",
     "ProjectedPoint",
     "depth_to_metres",
+    "free_render_context",
     "project",
     "render_with_depth",
     "to_policy_image",
@@ -204,3 +205,19 @@ def project(
 ) -> ProjectedPoint:
     """Project a world point through ``camera`` of ``sim`` into a ``width`` x ``height`` policy image."""
     return CameraModel.from_sim(sim, camera).project(point, width, height)
+
+
+def free_render_context(sim: Any) -> None:
+    """Free ``sim``'s offscreen MuJoCo render context *in its own GL context*.
+
+    robosuite 1.4 frees a render context when the simulator is garbage-collected, calling
+    ``mjr_freeContext`` in whatever GL context is current: with several envs in one process,
+    that is another env's, whose textures and buffers with the same GL ids are deleted instead
+    (its images turn to garbage). Call this before closing or rebuilding a simulator; freeing
+    twice is harmless (the freed context is zeroed).
+    """
+    context = getattr(sim, "_render_context_offscreen", None)
+    if context is None or getattr(context, "gl_ctx", None) is None:
+        return
+    context.gl_ctx.make_current()
+    context.con.free()

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from spr_reference.sim.build import build_raw_env, global_rng_seeded, robosuite_init_states
-from spr_reference.sim.camera import CameraModel, ProjectedPoint, to_policy_image
+from spr_reference.sim.camera import CameraModel, ProjectedPoint, free_render_context, to_policy_image
 from spr_reference.sim.model_edits import ModelEdits
 from spr_reference.sim.observation import EnvConfig, Goal, ObjectPose, Observation
 from spr_reference.sim.perturbations import Distractor, PerturbationSet
@@ -359,6 +359,7 @@ class SimEnv(SceneQueries):
         """Release the simulator and renderer (once; later calls do nothing)."""
         if not self._closed:
             self._closed = True
+            free_render_context(self.sim)  # in its own GL context, not another env's
             self._raw.close()
 
     def __enter__(self) -> SimEnv:

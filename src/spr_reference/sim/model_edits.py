@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from spr_reference.sim.build import MODEL_SEED, global_rng_seeded
+from spr_reference.sim.camera import free_render_context
 from spr_reference.sim.distractor import add_distractors, distractor_names
 from spr_reference.sim.state_map import ModelLayout, StateMap
 from spr_reference.sim.textures import TextureStore
@@ -78,6 +79,7 @@ class ModelEdits:
         if self._base_xml is None:
             self._base_xml = rs_env.model.get_xml()
         xml = self._base_xml if distractor is None else add_distractors(self._base_xml, distractor)
+        free_render_context(rs_env.sim)  # in its own GL context, before the new one is made
         with global_rng_seeded(MODEL_SEED):
             rs_env.reset_from_xml_string(xml)
         gc.collect()  # free the old renderer's GL context now, while EGL is up
