@@ -96,9 +96,9 @@ def _plot(records: Sequence[dict[str, Any]], path: Path) -> list[int]:
     for ax in axes[:, 0]:
         ax.set_ylabel("success rate (%)")
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), frameon=False)
+    fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), frameon=False)
     fig.suptitle("Success vs maximum episode length, per suite")
-    fig.tight_layout(rect=(0, 0.08 if rows == 1 else 0.05, 1, 1))
+    fig.tight_layout(rect=(0, 0.16 / rows, 1, 1))
     fig.savefig(path)
     plt.close(fig)
     return limits
