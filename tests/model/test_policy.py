@@ -119,6 +119,7 @@ def test_every_listed_shipped_checkpoint_exists_with_its_variant() -> None:
             ckpt = load_checkpoint(pretrained_path(task, variant))
             assert ckpt.info["variant"] == variant, (task, variant)
             assert pretrained_path(task, variant).stat().st_size < 8_000_000
+    assert pretrained_path("libero_object/3") == pretrained_path("libero_object")  # one model, 10 tasks
     folder = pretrained_path("lift").parent
     listed = {pretrained_path(t, v).name for t, vs in PRETRAINED.items() for v in vs}
     assert {p.name for p in folder.glob("*.safetensors")} == listed
