@@ -105,7 +105,7 @@ def test_the_shipped_lift_checkpoint_loads_and_answers() -> None:
     with pytest.raises(KeyError, match=re.escape("no shipped checkpoint for task 'push', variant 'full'")):
         SPRPolicy.pretrained("push")
     with pytest.raises(KeyError, match=re.escape("shipped: ['lift:full', 'lift:baseline'")):
-        SPRPolicy.pretrained("stack", "baseline")
+        SPRPolicy.pretrained("stack", "no_rewind")
 
 
 def test_every_listed_shipped_checkpoint_exists_with_its_variant() -> None:

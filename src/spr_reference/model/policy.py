@@ -29,8 +29,8 @@ __all__ = ["PRETRAINED", "SPROutput", "SPRPolicy", "pretrained_path"]
 
 PRETRAINED: dict[str, tuple[str, ...]] = {
     "lift": ("full", "baseline", "no_rewind"),
-    "stack": ("full",),
-    "libero_object": ("full",),
+    "stack": ("full", "baseline"),
+    "libero_object": ("full", "baseline"),
 }
 """Checkpoints shipped in ``spr_reference/model/checkpoints/``: task (or suite) -> training variants.
 
