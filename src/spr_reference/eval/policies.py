@@ -25,7 +25,7 @@ multi-task model ``libero_object[-<variant>].safetensors``. A missing one raises
 :class:`PolicyUnavailableError`, whose message names the file and the commands that make it.
 
 Example:
-    >>> spec = resolve_policy("baseline+reverse-replay", "lift", checkpoints="ckpts")
+    >>> spec = resolve_policy("baseline+reverse-replay", "lift")  # the shipped lift-baseline
     >>> spec.monitor_mode, spec.kind
     ('reverse_replay', 'checkpoint')
 """
@@ -38,6 +38,7 @@ from typing import Any, Final, Literal
 
 from progress_monitor import MonitorConfig, ProgressMonitor, RewindConfig
 from progress_monitor.presets import preset_config
+from spr_reference.model.checkpoint_files import checkpoint_filename, find_checkpoint
 
 __all__ = [
     "BASE_POLICIES",
@@ -64,8 +65,6 @@ MODIFIERS: Final[dict[str, MonitorMode | None]] = {
     "reverse-replay": "reverse_replay",
 }
 """``+modifier`` -> the monitor mode it sets (``None``: no monitor)."""
-
-_SUFFIX: Final = {"full": "", "no_rewind": "-no_rewind", "baseline": "-baseline"}
 
 
 class PolicyUnavailableError(LookupError):
@@ -158,20 +157,6 @@ class PolicySpec:
         }
 
 
-def _checkpoint_name(task: str, variant: str) -> str:
-    return f"{task.replace('/', '_')}{_SUFFIX[variant]}.safetensors"
-
-
-def _find_checkpoint(folder: Path, task: str, variant: str) -> Path:
-    """The task's own checkpoint if it exists, else its suite's; the task's path when neither does."""
-    own = folder / _checkpoint_name(task, variant)
-    if "/" in task and not own.is_file():
-        suite = folder / _checkpoint_name(task.split("/", 1)[0], variant)
-        if suite.is_file():
-            return suite
-    return own
-
-
 def resolve_policy(name: str, task: str, *, checkpoints: str | Path | None = None) -> PolicySpec:
     """Resolve a policy name for ``task``.
 
@@ -205,13 +190,13 @@ def resolve_policy(name: str, task: str, *, checkpoints: str | Path | None = Non
     if variant is None:
         return PolicySpec(name, task, "expert", None, None, mode, f"scripted expert, {monitor}")
     folder = Path(checkpoints) if checkpoints is not None else default_checkpoint_dir()
-    path = _find_checkpoint(folder, task, variant)
+    path = find_checkpoint(folder, task, variant)
     if path.is_file():
         return PolicySpec(
             name, task, "checkpoint", path, variant, mode, f"{variant} checkpoint {path.name}, {monitor}"
         )
     if variant == "no_rewind":
-        full = _find_checkpoint(folder, task, "full")
+        full = find_checkpoint(folder, task, "full")
         if full.is_file():
             return PolicySpec(
                 name,
@@ -222,7 +207,7 @@ def resolve_policy(name: str, task: str, *, checkpoints: str | Path | None = Non
                 mode,
                 f"full checkpoint {full.name} (no {path.name} found), {monitor}",
             )
-    fallback = f" (nor {_checkpoint_name(task, 'full')} to fall back on)" if variant == "no_rewind" else ""
+    fallback = f" (nor {checkpoint_filename(task)} to fall back on)" if variant == "no_rewind" else ""
     raise PolicyUnavailableError(
         f"policy {name!r} on task {task!r} needs the {variant} checkpoint {path}, "
         f"which does not exist{fallback}; " + _training_recipe(task, variant, path)

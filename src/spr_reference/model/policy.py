@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from progress_monitor import ActionDecoder, Plan, parse_plan
 from spr_reference.model.checkpoint import Checkpoint, load_checkpoint
+from spr_reference.model.checkpoint_files import checkpoint_filename
 from spr_reference.model.decoding import greedy_decode
 from spr_reference.model.grammar import Grammar
 from spr_reference.model.network import resize_uint8
@@ -50,8 +51,7 @@ def pretrained_path(task: str = "lift", variant: str = "full") -> Path:
     if name not in PRETRAINED or variant not in PRETRAINED[name]:
         shipped = [f"{t}:{v}" for t, vs in PRETRAINED.items() for v in vs]
         raise KeyError(f"no shipped checkpoint for task {task!r}, variant {variant!r}; shipped: {shipped}")
-    suffix = "" if variant == "full" else f"-{variant}"
-    return Path(__file__).resolve().parent / "checkpoints" / f"{name}{suffix}.safetensors"
+    return Path(__file__).resolve().parent / "checkpoints" / checkpoint_filename(name, variant)
 
 
 @dataclass(frozen=True)
