@@ -47,14 +47,24 @@ def _collect(args: argparse.Namespace) -> int:
     with DemoWriter(args.out, task=env.task.name, instruction=env.instruction, env_args=settings) as writer:
         bar = tqdm(range(args.episodes), desc=f"collect {env.task.name}", unit="ep", disable=args.quiet)
         for episode in bar:
-            state = (args.start_state + episode) % n_states
+            seed = args.start_state + episode if args.init_states == "random" else None
+            state = -1 if seed is not None else (args.start_state + episode) % n_states
+            start = env.sample_init_state(seed) if seed is not None else state
             result = run_episode(
-                env, expert, init_state=state, render=False, max_steps=args.max_steps, hooks=[recorder]
+                env, expert, init_state=start, render=False, max_steps=args.max_steps, hooks=[recorder]
             )
             states, actions, obs = recorder.arrays()
             if result.success:
                 kept += 1
-                writer.add(states, actions, obs, success=True, init_state=state, instruction=env.instruction)
+                writer.add(
+                    states,
+                    actions,
+                    obs,
+                    success=True,
+                    init_state=state,
+                    instruction=env.instruction,
+                    init_seed=seed,
+                )
             else:
                 failed += 1
                 if args.keep_failed:
@@ -66,6 +76,7 @@ def _collect(args: argparse.Namespace) -> int:
                         init_state=state,
                         instruction=env.instruction,
                         group="failed",
+                        init_seed=seed,
                     )
             bar.set_postfix(success=kept, failed=failed)
     env.close()
@@ -101,7 +112,19 @@ def _parser() -> argparse.ArgumentParser:
     )
     collect.add_argument("--keep-failed", action="store_true", help="keep failed episodes under /failed")
     collect.add_argument("--max-steps", type=int, default=None, help="step limit (default: the task's)")
-    collect.add_argument("--start-state", type=int, default=0, help="first initial-state index")
+    collect.add_argument(
+        "--init-states",
+        choices=("random", "fixed"),
+        default="random",
+        help="random (default): fresh states from the task's placement sampler, never the benchmark's "
+        "fixed evaluation states; fixed: the benchmark's 50 states",
+    )
+    collect.add_argument(
+        "--start-state",
+        type=int,
+        default=0,
+        help="first fixed-state index (--init-states fixed) or first fresh-state seed (random)",
+    )
     collect.add_argument("--chunk", type=int, default=1, help="expert actions per query (default 1)")
     collect.add_argument("--quiet", action="store_true", help="no progress bar")
     collect.set_defaults(handler=_collect)

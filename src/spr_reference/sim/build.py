@@ -22,7 +22,13 @@ from spr_reference.sim._backend import libero_modules, robosuite
 from spr_reference.sim.observation import EnvConfig
 from spr_reference.sim.tasks import TaskSpec
 
-__all__ = ["MODEL_SEED", "build_raw_env", "global_rng_seeded", "robosuite_init_states"]
+__all__ = [
+    "MODEL_SEED",
+    "build_raw_env",
+    "global_rng_seeded",
+    "robosuite_init_states",
+    "robosuite_sample_state",
+]
 
 MODEL_SEED: Final = 0
 _ROBOSUITE_INIT_SEED: Final = 20240607
@@ -91,25 +97,33 @@ def robosuite_init_states(rs_env: Any, env_class: str) -> NDArray[np.float64]:
     Cube poses are drawn from ``numpy.random.default_rng([20240607, i])`` (lift: within 3 cm of
     the table centre; stack: two cubes within 8 cm, at least 7 cm apart), yaw uniform.
     """
-    sim = rs_env.sim
     rs_env.reset()
-    base = sim.get_state().flatten()
-    states = []
-    for i in range(_N_ROBOSUITE_INIT_STATES):
-        rng = np.random.default_rng([_ROBOSUITE_INIT_SEED, i])
-        sim.set_state_from_flattened(base)
-        if env_class == "Lift":
-            _place(rs_env, rs_env.cube, rng.uniform(-0.03, 0.03, 2), rng.uniform(0, 2 * np.pi))
-        else:
-            a = rng.uniform(-0.08, 0.08, 2)
-            b = a
-            while np.linalg.norm(a - b) < 0.07:
-                b = rng.uniform(-0.08, 0.08, 2)
-            _place(rs_env, rs_env.cubeA, a, rng.uniform(0, 2 * np.pi))
-            _place(rs_env, rs_env.cubeB, b, rng.uniform(0, 2 * np.pi))
-        sim.forward()
-        states.append(sim.get_state().flatten())
-    return np.stack(states)
+    base = rs_env.sim.get_state().flatten()
+    return np.stack(
+        [
+            robosuite_sample_state(rs_env, env_class, base, np.random.default_rng([_ROBOSUITE_INIT_SEED, i]))
+            for i in range(_N_ROBOSUITE_INIT_STATES)
+        ]
+    )
+
+
+def robosuite_sample_state(
+    rs_env: Any, env_class: str, base: NDArray[np.float64], rng: np.random.Generator
+) -> NDArray[np.float64]:
+    """One initial state drawn from ``rng`` the way the fixed ones are (from the flat state ``base``)."""
+    sim = rs_env.sim
+    sim.set_state_from_flattened(base)
+    if env_class == "Lift":
+        _place(rs_env, rs_env.cube, rng.uniform(-0.03, 0.03, 2), rng.uniform(0, 2 * np.pi))
+    else:
+        a = rng.uniform(-0.08, 0.08, 2)
+        b = a
+        while np.linalg.norm(a - b) < 0.07:
+            b = rng.uniform(-0.08, 0.08, 2)
+        _place(rs_env, rs_env.cubeA, a, rng.uniform(0, 2 * np.pi))
+        _place(rs_env, rs_env.cubeB, b, rng.uniform(0, 2 * np.pi))
+    sim.forward()
+    return np.asarray(sim.get_state().flatten(), dtype=np.float64)
 
 
 def _place(rs_env: Any, mj_obj: Any, xy: NDArray[np.float64], yaw: float) -> None:

@@ -6,7 +6,7 @@ Layout (``FORMAT = "spr-demos"``, ``FORMAT_VERSION = 1``)::
 
     /data                      attrs: format, format_version, total, task, instruction,
                                       env_args (JSON: task and env settings), image_orientation
-    /data/demo_<i>             attrs: num_samples, success, init_state, instruction
+    /data/demo_<i>             attrs: num_samples, success, init_state, instruction[, init_seed]
         states      (N, S)  float64   flattened MuJoCo state before each action
         actions     (N, 7)  float64   executed actions
         dones       (N,)    uint8     1 at the last step of a successful demo
@@ -105,6 +105,7 @@ class Demo:
     success: bool
     init_state: int
     instruction: str
+    init_seed: int | None = None  # a fresh initial state's seed (then init_state is -1)
 
     @property
     def num_samples(self) -> int:
@@ -192,6 +193,7 @@ def _read_demo(path: str | os.PathLike[str], where: str, group: Any) -> Demo:
         success=bool(attrs["success"]),
         init_state=int(attrs["init_state"]),
         instruction=str(attrs["instruction"]),
+        init_seed=int(attrs["init_seed"]) if "init_seed" in attrs else None,
     )
 
 

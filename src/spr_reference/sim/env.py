@@ -27,7 +27,12 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from spr_reference.sim.build import build_raw_env, global_rng_seeded, robosuite_init_states
+from spr_reference.sim.build import (
+    build_raw_env,
+    global_rng_seeded,
+    robosuite_init_states,
+    robosuite_sample_state,
+)
 from spr_reference.sim.camera import CameraModel, ProjectedPoint, free_render_context, to_policy_image
 from spr_reference.sim.model_edits import ModelEdits
 from spr_reference.sim.observation import EnvConfig, Goal, ObjectPose, Observation
@@ -48,6 +53,8 @@ __all__ = [
 
 ACTION_DIM: Final = 7
 _FIXTURE_SEED: Final = 0
+# Fresh initial states (training data) draw from seeds disjoint from every fixed-state seed.
+_FRESH_STATE_SEED: Final = 771_203
 _global_rng_seeded = global_rng_seeded  # the name earlier releases exported from here
 
 ImageTransform = Callable[[NDArray[np.uint8]], NDArray[np.uint8]]
@@ -150,6 +157,31 @@ class SimEnv(SceneQueries):
             else:
                 self._init_states = robosuite_init_states(self._rs, str(self.task.env_class))
         return self._init_states
+
+    def sample_init_state(self, seed: int) -> NDArray[np.float64]:
+        """A fresh initial state drawn by the task's own placement sampler, seeded by ``seed``.
+
+        LIBERO: its placement sampler (run under a seeded global RNG, the caller's RNG state
+        restored); robosuite: the fixed states' distribution from another seed. Never one of the
+        fixed evaluation states, so demos collected from these keep the benchmark's states held
+        out. The same ``seed`` gives the same state in every process.
+        """
+        if seed < 0:
+            raise ValueError(f"seed must be >= 0, actual value: {seed}")
+        _ = self.init_states  # the fixed states are made first, from the unedited model
+        self._restore_model()
+        if self.task.family != "libero":
+            with global_rng_seeded(_FRESH_STATE_SEED):
+                self._raw.reset()
+            base = self.get_state()
+            rng = np.random.default_rng([_FRESH_STATE_SEED, seed])
+            return robosuite_sample_state(self._rs, str(self.task.env_class), base, rng)
+        self._sample_fixture_pose()
+        with global_rng_seeded(_FRESH_STATE_SEED + seed):
+            self._raw.reset()
+        self._apply_fixture_pose()
+        self.sim.forward()
+        return self.get_state()
 
     def get_state(self) -> NDArray[np.float64]:
         """The flattened MuJoCo state (time, qpos, qvel)."""

@@ -185,8 +185,13 @@ class DemoWriter:
         init_state: int,
         instruction: str,
         group: str = "data",
+        init_seed: int | None = None,
     ) -> str:
-        """Append one demo to ``group`` (``"data"`` or ``"failed"``); returns its HDF5 path."""
+        """Append one demo to ``group`` (``"data"`` or ``"failed"``); returns its HDF5 path.
+
+        ``init_state`` is the fixed initial state's index, or -1 for a fresh state drawn with
+        :meth:`~spr_reference.sim.env.SimEnv.sample_init_state` from ``init_seed``.
+        """
         if self._file is None:
             raise RuntimeError("DemoWriter.add() called outside its 'with' block")
         if group not in self._counts:
@@ -204,6 +209,8 @@ class DemoWriter:
                 "instruction": instruction,
             }
         )
+        if init_seed is not None:
+            demo.attrs["init_seed"] = int(init_seed)
         demo.create_dataset("states", data=np.asarray(states, dtype=np.float64), compression="gzip")
         demo.create_dataset("actions", data=np.asarray(actions, dtype=np.float64))
         dones = np.zeros(n, dtype=np.uint8)
