@@ -52,7 +52,16 @@ def test_collect_writes_a_valid_file(demo_file: Path) -> None:
         assert demo.obs["agentview_image"].shape == (n, 32, 32, 3)
         assert demo.obs["grip_pixel"].dtype == np.int16
         assert ((demo.obs["grip_pixel"] >= 0) & (demo.obs["grip_pixel"] <= 255)).all()
-    assert [d.init_state for d in demos.demos] == [0, 1]
+    # fresh states by default: never a fixed evaluation state, the seed recorded
+    assert [(d.init_state, d.init_seed) for d in demos.demos] == [(-1, 0), (-1, 1)]
+
+
+def test_collect_from_the_fixed_states_records_their_indices(tmp_path: Path) -> None:
+    out = tmp_path / "fixed.hdf5"
+    args = ["collect", "--task", "lift", "--episodes", "1", "--out", str(out), "--quiet"]
+    assert main([*args, "--init-states", "fixed", "--start-state", "3", "--max-steps", "120"]) == 0
+    (demo,) = read_demos(out).demos
+    assert (demo.init_state, demo.init_seed) == (3, None)
 
 
 def test_recorded_states_replay(demo_file: Path, lift_env: SimEnv) -> None:
