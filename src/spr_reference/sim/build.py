@@ -97,7 +97,8 @@ def robosuite_init_states(rs_env: Any, env_class: str) -> NDArray[np.float64]:
     Cube poses are drawn from ``numpy.random.default_rng([20240607, i])`` (lift: within 3 cm of
     the table centre; stack: two cubes within 8 cm, at least 7 cm apart), yaw uniform.
     """
-    rs_env.reset()
+    with global_rng_seeded(_ROBOSUITE_INIT_SEED):  # its placement sampler draws; the cubes are re-placed
+        rs_env.reset()
     base = rs_env.sim.get_state().flatten()
     return np.stack(
         [
