@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 from progress_monitor import parse_plan
+from spr_reference.eval.episode import _needs_wrist
+from spr_reference.model.checkpoint_files import checkpoint_model_config
 from spr_reference.model.errors import ModelError
 from spr_reference.model.grammar import AnswerSpec
 from spr_reference.model.policy import SPRPolicy
@@ -71,6 +73,16 @@ def test_a_depth_and_wrist_model_trains_and_answers_with_depth_codes(
     assert out.plan.depth is not None and len(out.plan.depth) == GRID * GRID
     assert all(0 <= c <= 127 for c in out.plan.depth)
     assert parse_plan(out.text, action_decoder=policy.decoder) == out.plan
+    # the evaluation reads the wrist need from the header alone (no torch), and renders the wrist camera
+    assert checkpoint_model_config(result.model_path)["wrist"] is True
+    assert _needs_wrist(str(result.model_path)) and not _needs_wrist("expert")
+
+
+def test_a_file_that_is_no_checkpoint_is_named(tmp_path: Path) -> None:
+    bad = tmp_path / "x.safetensors"
+    bad.write_bytes(b"\xff" * 16)
+    with pytest.raises(ValueError, match=re.escape(f"{str(bad)!r} is not a checkpoint with a model config")):
+        checkpoint_model_config(bad)
 
 
 NO_DEPTH = "(curate demos recorded with `spr collect --depth`)"

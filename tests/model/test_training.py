@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from spr_reference.model.checkpoint import export_checkpoint, load_checkpoint, save_checkpoint
+from spr_reference.model.config import AugmentConfig
 from spr_reference.model.data import Sample
 from spr_reference.model.decoding import greedy_decode
 from spr_reference.model.errors import CheckpointError, ModelError
@@ -43,15 +44,18 @@ def test_every_variant_trains_on_curated_records(tmp_path: Path, records_dir: Pa
     }.get(variant, ("count", "goals", "traj", "actions"))
 
 
-def test_resume_continues_from_the_latest_checkpoint(tmp_path: Path, samples: list[Sample]) -> None:
-    straight = train(samples, tiny_train_config(steps=4), tmp_path / "a", **QUIET)
+@pytest.mark.parametrize("augment", [None, AugmentConfig(shift=2, brightness=0.2, contrast=0.2)])
+def test_resume_continues_from_the_latest_checkpoint(
+    tmp_path: Path, samples: list[Sample], augment: AugmentConfig | None
+) -> None:
+    straight = train(samples, tiny_train_config(steps=4, augment=augment), tmp_path / "a", **QUIET)
     # A run that crashed after step 2: only its step-2 checkpoint is there.
     (tmp_path / "b" / "checkpoints").mkdir(parents=True)
     for name in ("step-000002.safetensors", "step-000002.optim.safetensors"):
         shutil.copy(tmp_path / "a" / "checkpoints" / name, tmp_path / "b" / "checkpoints" / name)
     assert latest_checkpoint(tmp_path / "b").name == "step-000002.safetensors"
     lines: list[str] = []
-    resumed = train(samples, tiny_train_config(steps=4), tmp_path / "b", log=lines.append)
+    resumed = train(samples, tiny_train_config(steps=4, augment=augment), tmp_path / "b", log=lines.append)
     assert any("resuming from" in line and "(step 2)" in line for line in lines)
     assert resumed.losses == pytest.approx(straight.losses[2:], rel=1e-4)
     a, b = load_checkpoint(straight.model_path).net, load_checkpoint(resumed.model_path).net

@@ -21,7 +21,7 @@ from typing import Any
 
 __all__ = ["EpisodeJob", "episode_seed", "run_job", "write_episode_log"]
 
-_ENVS: OrderedDict[tuple[str, int], Any] = OrderedDict()
+_ENVS: OrderedDict[tuple[str, int, bool], Any] = OrderedDict()
 _MAX_ENVS = 3  # simulators kept per worker (a LIBERO scene holds a few hundred MB)
 _POLICIES: dict[tuple[str, str], Any] = {}
 
@@ -70,13 +70,13 @@ def episode_seed(base: int, task: str, suite: str, episode: int) -> int:
     return (zlib.crc32(f"{base}|{task}|{suite}".encode()) + 1_000_003 * episode) % (2**31)
 
 
-def _env(task: str, image_size: int) -> Any:
-    key = (task, image_size)
+def _env(task: str, image_size: int, wrist: bool = False) -> Any:
+    key = (task, image_size, wrist)
     if key not in _ENVS:
         from spr_reference.sim import EnvConfig, make_env
 
         # make_env builds every model under a fixed seed, so all workers see the same scene.
-        _ENVS[key] = make_env(task, EnvConfig(image_size=image_size))
+        _ENVS[key] = make_env(task, EnvConfig(image_size=image_size, wrist=wrist))
         while len(_ENVS) > _MAX_ENVS:
             old_key, old_env = _ENVS.popitem(last=False)
             old_env.close()
@@ -84,6 +84,15 @@ def _env(task: str, image_size: int) -> Any:
                 del _POLICIES[policy_key]
     _ENVS.move_to_end(key)
     return _ENVS[key]
+
+
+def _needs_wrist(model_key: str) -> bool:
+    """Whether the policy's checkpoint (a file path key) reads the wrist camera."""
+    if not model_key.endswith(".safetensors"):
+        return False
+    from spr_reference.model.checkpoint_files import checkpoint_model_config
+
+    return bool(checkpoint_model_config(model_key).get("wrist", False))
 
 
 def _answer_text(query: Any) -> str | None:
@@ -153,7 +162,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         record["resolved"] = spec.resolved
         record["model_key"] = spec.model_key
         record["monitored"] = spec.monitor_mode is not None
-        env = _env(setup.task, job.image_size)
+        env = _env(setup.task, job.image_size, _needs_wrist(spec.model_key))
         env.set_perturbations(setup.perturbations)
         key = (spec.model_key, setup.task)
         if key not in _POLICIES or spec.kind == "expert":

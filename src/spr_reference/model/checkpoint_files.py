@@ -11,9 +11,14 @@ Example:
 
 from __future__ import annotations
 
+import json
+import struct
 from pathlib import Path
+from typing import Any
 
-__all__ = ["checkpoint_filename", "find_checkpoint"]
+__all__ = ["checkpoint_filename", "checkpoint_model_config", "find_checkpoint"]
+
+_MAX_HEADER = 16 * 1024 * 1024
 
 
 def checkpoint_filename(task: str, variant: str = "full") -> str:
@@ -33,3 +38,25 @@ def find_checkpoint(folder: str | Path, task: str, variant: str = "full") -> Pat
         if suite.is_file():
             return suite
     return own
+
+
+def checkpoint_model_config(path: str | Path) -> dict[str, Any]:
+    """The model config stored in a checkpoint's metadata, read from the safetensors header alone
+    (no torch, no weights): e.g. whether the model needs the wrist camera.
+
+    Raises:
+        ValueError: naming the file, when it is not a readable safetensors file with a config.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            (size,) = struct.unpack("<Q", f.read(8))
+            if not 0 < size <= _MAX_HEADER:
+                raise ValueError(f"header size {size} out of range")
+            header = json.loads(f.read(size))
+        config = json.loads(header["__metadata__"]["config"])
+    except (OSError, ValueError, KeyError, TypeError, struct.error) as err:
+        raise ValueError(f"{str(path)!r} is not a checkpoint with a model config: {err}") from None
+    if not isinstance(config, dict):
+        raise ValueError(f"{str(path)!r}: the stored model config is not an object")
+    return config

@@ -11,7 +11,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from spr_reference.model.errors import ModelError
 from spr_reference.model.grammar import AnswerSpec
 
-__all__ = ["VARIANTS", "ModelConfig", "TrainConfig", "load_train_config"]
+__all__ = ["VARIANTS", "AugmentConfig", "ModelConfig", "TrainConfig", "load_train_config"]
 
 Variant = Literal["full", "no_rewind", "no_semantics", "baseline"]
 VARIANTS: tuple[str, ...] = ("full", "no_rewind", "no_semantics", "baseline")
@@ -53,6 +53,22 @@ class ModelConfig(BaseModel):
         return self
 
 
+class AugmentConfig(BaseModel):
+    """Training-time image augmentation (:mod:`spr_reference.model.augment`).
+
+    Example:
+        >>> AugmentConfig(shift=4).brightness
+        0.0
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    shift: int = Field(0, ge=0, le=32, description="random shift in pixels at the model's image size")
+    brightness: float = Field(0.0, ge=0.0, lt=1.0, description="factor drawn in [1 - a, 1 + a]")
+    contrast: float = Field(0.0, ge=0.0, lt=1.0, description="factor drawn in [1 - a, 1 + a]")
+    saturation: float = Field(0.0, ge=0.0, lt=1.0, description="factor drawn in [1 - a, 1 + a]")
+
+
 class TrainConfig(BaseModel):
     """Training: variant, optimisation, validation and checkpoint cadence.
 
@@ -85,6 +101,7 @@ class TrainConfig(BaseModel):
     min_word_count: int = Field(1, ge=1)
     max_samples: int | None = Field(None, ge=1, description="use at most this many samples")
     progress: bool = True
+    augment: AugmentConfig | None = Field(None, description="image augmentation (none by default)")
 
     @field_validator("variant", mode="before")
     @classmethod

@@ -22,6 +22,7 @@ import torch
 import torch.nn.functional as F
 
 from progress_monitor.actions import BIN_CENTERS
+from spr_reference.model.augment import augment_batch, step_generator
 from spr_reference.model.checkpoint import load_checkpoint, load_optimizer, optimizer_path, save_checkpoint
 from spr_reference.model.config import TrainConfig
 from spr_reference.model.data import ActionStats, Sample, check_sample, variant_plan
@@ -279,7 +280,10 @@ def train(
         index = [train_idx[i] for i in _order(config.seed, step, len(train_idx), config.batch_size)]
         for group in optimizer.param_groups:
             group["lr"] = lr_at(step)
-        loss, _ = _loss(net, data.batch(index, model_config.max_instruction_tokens))
+        batch = data.batch(index, model_config.max_instruction_tokens)
+        if config.augment is not None:
+            batch = augment_batch(batch, config.augment, step_generator(config.seed, step))
+        loss, _ = _loss(net, batch)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip)
