@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from spr_reference.eval import EvalConfig, evaluate, load_records, plan_jobs, run_job, run_jobs
+from spr_reference.eval.episode import file_sha256
 
 pytestmark = pytest.mark.sim
 
@@ -125,6 +126,21 @@ def test_the_shipped_checkpoint_runs_with_the_monitor(tmp_path: Path) -> None:
     record = run_job(job)
     assert record["status"] == "ok", record.get("error")
     assert record["monitored"] and record["queries"] == 3
+    assert record["checkpoint_sha256"] == file_sha256(default_checkpoint_dir() / "lift.safetensors")
+
+
+def test_an_episode_does_not_depend_on_what_its_worker_ran_before(tmp_path: Path) -> None:
+    """Recorded rows are re-run one by one: a worker's earlier episodes must not change the next."""
+    pytest.importorskip("torch")
+    config = _config(tmp_path, suites=["nominal", "drop"], policies=["spr", "spr+no-monitor"], max_steps=48)
+    first, *others = plan_jobs(config)
+    keys = ("success", "steps", "success_step", "rewinds", "queries", "anomalies")
+    alone = run_job(first)
+    for job in others:
+        run_job(job)
+    again = run_job(first)
+    assert alone["status"] == again["status"] == "ok"
+    assert {k: alone[k] for k in keys} == {k: again[k] for k in keys}
 
 
 def test_a_libero_suite_name_means_all_its_tasks() -> None:

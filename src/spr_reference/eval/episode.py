@@ -9,6 +9,7 @@ with ``status="crashed"`` and the error text: a crashed episode is never dropped
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import time
@@ -84,6 +85,22 @@ def _env(task: str, image_size: int, wrist: bool = False) -> Any:
                 del _POLICIES[policy_key]
     _ENVS.move_to_end(key)
     return _ENVS[key]
+
+
+_HASHES: dict[tuple[str, int, int], str] = {}
+
+
+def file_sha256(path: str | Path) -> str:
+    """The sha256 of a file (cached per path, size and modification time)."""
+    st = os.stat(path)
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    if key not in _HASHES:
+        digest = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+        _HASHES[key] = digest.hexdigest()
+    return _HASHES[key]
 
 
 def _needs_wrist(model_key: str) -> bool:
@@ -162,6 +179,8 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         record["resolved"] = spec.resolved
         record["model_key"] = spec.model_key
         record["monitored"] = spec.monitor_mode is not None
+        # the exact checkpoint bytes, so a recorded row can be re-run and compared against them
+        record["checkpoint_sha256"] = file_sha256(spec.model_key) if spec.checkpoint is not None else None
         env = _env(setup.task, job.image_size, _needs_wrist(spec.model_key))
         env.set_perturbations(setup.perturbations)
         key = (spec.model_key, setup.task)

@@ -1,0 +1,73 @@
+"""Re-run recorded closed-loop episodes and compare them with what was recorded.
+
+Run::
+
+    MUJOCO_GL=egl python benchmarks/verify_results.py benchmarks/results/lift --sample 20 --seed 0
+    MUJOCO_GL=egl python benchmarks/verify_results.py benchmarks/results/libero_object/held   # every row
+
+Each recorded row of ``<dir>/episodes.jsonl`` names its task, suite, policy, episode (initial
+state), seed, step limit and image size; the row is re-run with the **shipped** checkpoints (a
+row recorded with another checkpoint folder is re-run with the shipped files, and a row whose
+``checkpoint_sha256`` differs from the shipped file's is reported as such). ``success``, ``steps``,
+``success_step`` and ``rewinds`` must match. Exit status 1 when any row differs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import random
+import sys
+import tempfile
+from pathlib import Path
+
+from spr_reference.eval import EpisodeJob, load_records, run_job
+from spr_reference.eval.episode import file_sha256
+
+COMPARED = ("success", "steps", "success_step", "rewinds")
+
+
+def rerun(record: dict[str, object], log_dir: str) -> dict[str, object]:
+    """Run the recorded row's episode again, with the shipped checkpoints."""
+    fields = {f.name for f in dataclasses.fields(EpisodeJob)}
+    job = EpisodeJob(**{**{k: record[k] for k in fields}, "checkpoints": None, "log_dir": log_dir})
+    return run_job(job)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results", type=Path, help="a folder with episodes.jsonl")
+    parser.add_argument("--sample", type=int, default=0, help="re-run this many random rows (0: all)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the row sample")
+    args = parser.parse_args()
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    rows = sorted(
+        (r for r in load_records(args.results) if r.get("status") == "ok"), key=lambda r: r["job_id"]
+    )
+    if args.sample:
+        rows = random.Random(args.seed).sample(rows, min(args.sample, len(rows)))
+    differ = 0
+    with tempfile.TemporaryDirectory() as logs:
+        for n, row in enumerate(rows, 1):
+            new = rerun(row, logs)
+            problems = [
+                f"{k}: recorded {row.get(k)!r}, now {new.get(k)!r}"
+                for k in COMPARED
+                if row.get(k) != new.get(k)
+            ]
+            recorded_hash, shipped_hash = row.get("checkpoint_sha256"), new.get("checkpoint_sha256")
+            if recorded_hash is not None and recorded_hash != shipped_hash:
+                problems.insert(0, "recorded with other checkpoint bytes than the shipped file")
+            if new.get("status") != "ok":
+                problems = [f"crashed: {new.get('error')}"]
+            differ += bool(problems)
+            status = "DIFFERS " + "; ".join(problems) if problems else "same"
+            print(f"[{n}/{len(rows)}] {row['job_id']}: {status}", flush=True)
+    print(json.dumps({"rows": len(rows), "differ": differ, "results": str(args.results)}))
+    return 1 if differ else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
