@@ -24,7 +24,6 @@ import tempfile
 from pathlib import Path
 
 from spr_reference.eval import EpisodeJob, load_records, run_job
-from spr_reference.eval.episode import file_sha256
 
 COMPARED = ("success", "steps", "success_step", "rewinds")
 
