@@ -31,7 +31,8 @@ COMPARED = ("success", "steps", "success_step", "rewinds")
 def rerun(record: dict[str, object], log_dir: str) -> dict[str, object]:
     """Run the recorded row's episode again, with the shipped checkpoints."""
     fields = {f.name for f in dataclasses.fields(EpisodeJob)}
-    job = EpisodeJob(**{**{k: record[k] for k in fields}, "checkpoints": None, "log_dir": log_dir})
+    recorded = {k: record[k] for k in fields if k in record}  # older rows lack newer fields' defaults
+    job = EpisodeJob(**{**recorded, "checkpoints": None, "log_dir": log_dir})
     return run_job(job)
 
 

@@ -149,3 +149,12 @@ def test_a_libero_suite_name_means_all_its_tasks() -> None:
     assert expand_tasks("lift,libero_object") == ["lift", *(f"libero_object/{i}" for i in range(10))]
     with pytest.raises(KeyError, match="unknown task or suite 'libero_nothing'; use lift, stack"):
         expand_tasks("libero_nothing")
+
+
+def test_fresh_initial_states_are_seeded_and_marked(tmp_path: Path) -> None:
+    config = _config(tmp_path, suites=["nominal"], policies=["expert"], episodes=2, init_states="fresh")
+    jobs = plan_jobs(config)
+    assert [j.job_id for j in jobs] == ["lift|nominal|expert|0000|fresh", "lift|nominal|expert|0001|fresh"]
+    first, second = (run_job(j) for j in jobs)
+    assert (first["init_state"], first["init_seed"], second["init_seed"]) == (-1, 100_000, 100_001)
+    assert run_job(jobs[0])["steps"] == first["steps"]

@@ -41,6 +41,7 @@ def _run(args: argparse.Namespace) -> int:
         image_size=args.image_size,
         checkpoints=None if args.checkpoints is None else str(args.checkpoints),
         preset=args.preset,
+        init_states=args.init_states,
         backend=args.backend,
         workers=args.workers,
         ray_address=args.ray_address,
@@ -92,6 +93,13 @@ def add_eval_parser(commands: Any) -> argparse.ArgumentParser:
     p.add_argument("--steps-factor", type=float, default=1.0, help="multiplies the task's limit (SPR: 2)")
     p.add_argument("--image-size", type=int, default=128, help="policy camera size (default 128)")
     p.add_argument("--checkpoints", type=Path, default=None, help="checkpoint folder (default: shipped)")
+    p.add_argument(
+        "--init-states",
+        choices=("fixed", "fresh"),
+        default="fixed",
+        help="fixed (default): the benchmark's 50 states; fresh: states from the task's sampler "
+        "(seeds disjoint from every demo's), for calibration runs",
+    )
     p.add_argument("--preset", default="paper", help="monitor preset: paper or sprvla (default paper)")
     p.add_argument("--backend", choices=("process", "serial", "ray"), default="process")
     p.add_argument("--workers", type=int, default=2, help="parallel workers (default 2)")

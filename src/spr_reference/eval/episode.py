@@ -18,7 +18,7 @@ import zlib
 from collections import OrderedDict
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 __all__ = ["EpisodeJob", "episode_seed", "run_job", "write_episode_log"]
 
@@ -42,6 +42,8 @@ class EpisodeJob:
         checkpoints: the checkpoint folder (``None``: shipped checkpoints).
         preset: the monitor preset.
         log_dir: where the per-episode JSONL log goes.
+        init_states: ``fixed`` (the benchmark's initial state ``episode % 50``) or ``fresh`` (a
+            state drawn by the task's sampler from seed ``FRESH_EVAL_SEED + episode``).
     """
 
     task: str
@@ -54,11 +56,13 @@ class EpisodeJob:
     checkpoints: str | None
     preset: str
     log_dir: str
+    init_states: str = "fixed"
 
     @property
     def job_id(self) -> str:
         """A stable id, also the log's file name."""
-        return f"{self.task}|{self.suite}|{self.policy}|{self.episode:04d}"
+        fresh = "|fresh" if self.init_states == "fresh" else ""
+        return f"{self.task}|{self.suite}|{self.policy}|{self.episode:04d}{fresh}"
 
     @property
     def log_path(self) -> Path:
@@ -86,6 +90,9 @@ def _env(task: str, image_size: int, wrist: bool = False) -> Any:
     _ENVS.move_to_end(key)
     return _ENVS[key]
 
+
+FRESH_EVAL_SEED: Final = 100_000
+"""Fresh evaluation states use seeds from here on (``spr collect`` demos use seeds from 0)."""
 
 _HASHES: dict[tuple[str, int, int], str] = {}
 
@@ -187,8 +194,15 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         if key not in _POLICIES or spec.kind == "expert":
             _POLICIES[key] = spec.build_policy(env)
         policy = _POLICIES[key]
-        init_state = job.episode % env.num_init_states
-        record["init_state"] = init_state
+        if job.init_states == "fresh":
+            record["init_seed"] = FRESH_EVAL_SEED + job.episode
+            init_state: Any = env.sample_init_state(record["init_seed"])
+            record["init_state"] = -1
+        elif job.init_states == "fixed":
+            init_state = job.episode % env.num_init_states
+            record["init_state"] = init_state
+        else:
+            raise ValueError(f"init_states must be 'fixed' or 'fresh', actual value: {job.init_states!r}")
         result = run_episode(
             env,
             policy,

@@ -43,6 +43,8 @@ class EvalConfig:
         image_size: the policy camera resolution.
         checkpoints: the checkpoint folder (``None``: the shipped ones).
         preset: the monitor preset.
+        init_states: ``fixed`` (the benchmark's 50 initial states) or ``fresh`` (states drawn by
+            the task's own sampler from seeds disjoint from every demo's: for calibration runs).
         backend: ``process``, ``serial`` or ``ray``; ``workers``: parallel workers.
         skip_unavailable: record unavailable (policy, task) cells as skipped instead of failing.
         retry_crashed: rerun episodes recorded as crashed.
@@ -60,6 +62,7 @@ class EvalConfig:
     image_size: int = 128
     checkpoints: str | None = None
     preset: str = "paper"
+    init_states: str = "fixed"
     backend: str = "process"
     workers: int = 2
     ray_address: str | None = None
@@ -142,6 +145,7 @@ def plan_jobs(config: EvalConfig) -> list[EpisodeJob]:
                             checkpoints=config.checkpoints,
                             preset=config.preset,
                             log_dir=str(Path(config.out) / "logs"),
+                            init_states=config.init_states,
                         )
                     )
     # episode-major order: an interrupted run leaves every cell with the same first episodes
