@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +40,11 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run_train(args: argparse.Namespace) -> int:
     """Run ``spr train``; returns the exit status (errors are logged, naming the file)."""
+    # OpenMP threads that wait passively instead of spinning: on a shared machine spinning threads
+    # starve each other (measured: 2 threads at load 6.7 trained at 3.8 samples/s spinning, 11.8
+    # passive). Read when torch loads its OpenMP runtime, so set before the first torch import.
+    if "torch" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     try:
         from spr_reference.model.config import load_train_config
         from spr_reference.model.errors import ModelError
