@@ -24,6 +24,7 @@ import tempfile
 from pathlib import Path
 
 from spr_reference.eval import EpisodeJob, load_records, run_job
+from spr_reference.eval.episode import close_envs
 
 COMPARED = ("success", "steps", "success_step", "rewinds")
 
@@ -65,6 +66,7 @@ def main() -> int:
             differ += bool(problems)
             status = "DIFFERS " + "; ".join(problems) if problems else "same"
             print(f"[{n}/{len(rows)}] {row['job_id']}: {status}", flush=True)
+    close_envs()
     print(json.dumps({"rows": len(rows), "differ": differ, "results": str(args.results)}))
     return 1 if differ else 0
 

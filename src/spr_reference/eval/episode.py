@@ -97,6 +97,14 @@ FRESH_EVAL_SEED: Final = 100_000
 _HASHES: dict[tuple[str, int, int], str] = {}
 
 
+def close_envs() -> None:
+    """Close this process's cached simulators (each in its own GL context), e.g. before exit."""
+    while _ENVS:
+        _, env = _ENVS.popitem(last=False)
+        env.close()
+    _POLICIES.clear()
+
+
 def file_sha256(path: str | Path) -> str:
     """The sha256 of a file (cached per path, size and modification time)."""
     st = os.stat(path)
