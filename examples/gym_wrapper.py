@@ -6,7 +6,7 @@ SPR answers; the wrapper observes each answer (``{"action": ..., "answer": ...}`
 monitor's decision in ``info["progress_monitor"]``: the instruction for the next query, whether to
 drop queued actions, and the full decision event.
 
-Needs gymnasium:  pip install progress-monitor[gym]
+Needs gymnasium:  pip install -e ".[gym]"  (from a progress-monitor clone)
 Run it:  python examples/gym_wrapper.py
 """
 
@@ -19,7 +19,7 @@ try:
     import gymnasium
     from gymnasium import spaces
 except ImportError:
-    sys.exit("this example needs gymnasium: pip install progress-monitor[gym]")
+    sys.exit('this example needs gymnasium: pip install -e ".[gym]" (from a progress-monitor clone)')
 
 from progress_monitor import Plan, Point, format_plan
 from progress_monitor.adapters import ProgressMonitorWrapper

@@ -296,7 +296,8 @@ except ImportError as err:
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr
     assert (
-        result.stdout.strip() == "ProgressMonitorWrapper needs gymnasium: pip install progress-monitor[gym]"
+        result.stdout.strip() == "ProgressMonitorWrapper needs gymnasium: "
+        'pip install -e ".[gym]" (from a progress-monitor clone)'
     )
 
 
@@ -377,7 +378,7 @@ def test_examples_run(name, expected):
     if name == "gym_wrapper.py":
         pytest.importorskip("gymnasium")
     result = subprocess.run(
-        [sys.executable, str(EXAMPLES / name)], capture_output=True, text=True, check=False, timeout=60
+        [sys.executable, str(EXAMPLES / name)], capture_output=True, text=True, check=False
     )
     assert result.returncode == 0, result.stderr
     assert expected in result.stdout

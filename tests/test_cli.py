@@ -185,7 +185,8 @@ sys.exit(main(['replay', {str(log)!r}, '--plot', png, '--quiet', '--firings', 'n
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert result.returncode == 1
     assert result.stderr == (
-        "progress-monitor: error: plotting needs matplotlib: pip install progress-monitor[plot]\n"
+        'progress-monitor: error: plotting needs matplotlib: pip install -e ".[plot]" '
+        "(from a progress-monitor clone)\n"
     )
 
 

@@ -10,9 +10,7 @@ HAS_SIM = importlib.util.find_spec("robosuite") is not None and importlib.util.f
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    skip = pytest.mark.skip(
-        reason="the simulation extra is not installed (pip install progress-monitor[sim])"
-    )
+    skip = pytest.mark.skip(reason="the simulation extra is not installed (pip install -e '.[sim]')")
     for item in items:
         if "sim" in item.keywords and not HAS_SIM:
             item.add_marker(skip)

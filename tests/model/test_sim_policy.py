@@ -11,9 +11,7 @@ import pytest
 pytestmark = pytest.mark.sim
 
 if importlib.util.find_spec("robosuite") is None or importlib.util.find_spec("libero") is None:
-    pytest.skip(
-        "the simulation extra is not installed (pip install progress-monitor[sim])", allow_module_level=True
-    )
+    pytest.skip("the simulation extra is not installed (pip install -e '.[sim]')", allow_module_level=True)
 
 
 def test_policy_runs_closed_loop_in_lift(trained: Path) -> None:

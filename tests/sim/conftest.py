@@ -8,9 +8,7 @@ from collections.abc import Iterator
 import pytest
 
 if importlib.util.find_spec("robosuite") is None or importlib.util.find_spec("libero") is None:
-    pytest.skip(
-        "the simulation extra is not installed (pip install progress-monitor[sim])", allow_module_level=True
-    )
+    pytest.skip("the simulation extra is not installed (pip install -e '.[sim]')", allow_module_level=True)
 
 from spr_reference.sim.env import EnvConfig, SimEnv, make_env
 

@@ -4,7 +4,7 @@
 - :class:`MonitoredLeRobotPolicy`: LeRobot-style policies (``select_action``,
   ``predict_action_chunk``, ``reset``), without importing lerobot.
 - ``ProgressMonitorWrapper``: a gymnasium wrapper reporting the decision in ``info``; loaded
-  lazily, it needs ``pip install progress-monitor[gym]``.
+  lazily, it needs the ``gym`` extra (``pip install -e ".[gym]"`` from a clone).
 """
 
 from __future__ import annotations

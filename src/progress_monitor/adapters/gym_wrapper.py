@@ -1,7 +1,7 @@
 """``ProgressMonitorWrapper``: a gymnasium wrapper that puts the monitor's decision in ``info``.
 
-Needs gymnasium (``pip install progress-monitor[gym]``); importing this module without it raises
-an ``ImportError`` that says so.
+Needs gymnasium (the ``gym`` extra: ``pip install -e ".[gym]"`` from a clone); importing this module
+without it raises an ``ImportError`` that says so.
 """
 
 from __future__ import annotations
@@ -9,10 +9,12 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any, SupportsFloat
 
+from progress_monitor._extras import install_hint
+
 try:
     import gymnasium
 except ImportError:
-    raise ImportError("ProgressMonitorWrapper needs gymnasium: pip install progress-monitor[gym]") from None
+    raise ImportError(f"ProgressMonitorWrapper needs gymnasium: {install_hint('gym')}") from None
 
 from progress_monitor.errors import StateError
 from progress_monitor.monitor import Decision, ProgressMonitor

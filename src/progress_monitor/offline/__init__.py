@@ -1,7 +1,8 @@
 """Offline tools: rollout logs, replay of detector configurations, metrics and calibration.
 
 Everything here is pure Python and streams: episodes are read, replayed and counted one at a time.
-Plots (:func:`~progress_monitor.offline.plots.plot_timeline`) need ``progress-monitor[plot]``.
+Plots (:func:`~progress_monitor.offline.plots.plot_timeline`) need the ``plot`` extra
+(``pip install -e ".[plot]"`` from a clone).
 """
 
 from progress_monitor.offline.calibrate import (

@@ -1,6 +1,7 @@
 """A PNG timeline of replayed episodes: the count over queries, with each configuration's firings.
 
-matplotlib is optional (``pip install progress-monitor[plot]``) and imported only when a plot is drawn.
+matplotlib is optional (the ``plot`` extra: ``pip install -e ".[plot]"`` from a clone) and imported only
+when a plot is drawn.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from progress_monitor._extras import install_hint
 from progress_monitor.offline.replay import EpisodeReplay
 
 __all__ = ["plot_timeline"]
@@ -23,7 +25,7 @@ def _pyplot() -> Any:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise ImportError("plotting needs matplotlib: pip install progress-monitor[plot]") from None
+        raise ImportError(f"plotting needs matplotlib: {install_hint('plot')}") from None
     return plt
 
 

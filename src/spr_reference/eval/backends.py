@@ -6,7 +6,7 @@ start method (a fresh interpreter per worker, so no MuJoCo/EGL state is inherite
 simulators and policies cached across jobs. A worker that dies (segfault, out of memory) turns
 its in-flight jobs into ``crashed`` records; the pool is rebuilt for the rest.
 
-Ray (``--backend ray``) needs the ``ray`` extra: ``pip install progress-monitor[ray]``. It runs
+Ray (``--backend ray``) needs the ``ray`` extra: ``pip install -e ".[ray]"`` from a clone. It runs
 ``run_job`` as remote tasks (``ray.init(address=...)`` to join a cluster; local otherwise).
 """
 
@@ -19,11 +19,13 @@ from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from typing import Any, Final
 
+from progress_monitor._extras import install_hint
 from spr_reference.eval.episode import EpisodeJob, run_job
 
 __all__ = ["BACKENDS", "run_jobs"]
 
 BACKENDS: Final = ("serial", "process", "ray")
+_NEEDS_RAY: Final = f"the ray backend needs ray: {install_hint('ray')}  (or pip install 'ray>=2.9')"
 
 
 def _worker_init() -> None:
@@ -73,9 +75,7 @@ def _ray(jobs: Sequence[EpisodeJob], workers: int, address: str | None) -> Itera
     try:
         import ray
     except ImportError:
-        raise ImportError(
-            "the ray backend needs ray: pip install progress-monitor[ray]  (or pip install 'ray>=2.9')"
-        ) from None
+        raise ImportError(_NEEDS_RAY) from None
     if not ray.is_initialized():
         if address:
             ray.init(address=address, runtime_env={"env_vars": {"MUJOCO_GL": "egl"}})
@@ -121,7 +121,5 @@ def run_jobs(
     import importlib.util
 
     if importlib.util.find_spec("ray") is None:
-        raise ImportError(
-            "the ray backend needs ray: pip install progress-monitor[ray]  (or pip install 'ray>=2.9')"
-        )
+        raise ImportError(_NEEDS_RAY)
     return _ray(jobs, workers, ray_address)

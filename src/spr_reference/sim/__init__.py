@@ -3,7 +3,7 @@ expert, perturbations, faults, recording and the closed-loop runner.
 
 Names load lazily, so ``import spr_reference.sim`` is cheap and robosuite is imported (with
 ``MUJOCO_GL=egl`` unless set) only when an environment is built. Needs the ``sim`` extra:
-``pip install progress-monitor[sim]``.
+``pip install -e ".[sim]"`` from a clone.
 
 Example:
     >>> from spr_reference.sim import make_env, ScriptedExpert, run_episode  # doctest: +SKIP

@@ -14,9 +14,11 @@ import warnings
 from types import ModuleType
 from typing import Any
 
+from progress_monitor._extras import install_hint
+
 __all__ = ["INSTALL_HINT", "libero_modules", "robosuite"]
 
-INSTALL_HINT = "pip install progress-monitor[sim]"
+INSTALL_HINT = install_hint("sim")
 
 _log = logging.getLogger(__name__)
 

@@ -46,6 +46,8 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
+from progress_monitor._extras import install_hint
+
 __all__ = [
     "DEPTH_KEY",
     "FORMAT",
@@ -74,7 +76,7 @@ def _h5py() -> Any:
     try:
         import h5py
     except ImportError:
-        raise ImportError("recording demos needs h5py: pip install progress-monitor[sim]") from None
+        raise ImportError(f"recording demos needs h5py: {install_hint('sim')}") from None
     return h5py
 
 

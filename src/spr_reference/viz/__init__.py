@@ -1,6 +1,6 @@
 """Visualisation of SPR episodes: rerun recordings and annotated GIF/MP4 videos.
 
-Needs the ``viz`` extra (``pip install progress-monitor[viz]``: rerun-sdk, imageio, matplotlib).
+Needs the ``viz`` extra (``pip install -e ".[viz]"`` from a clone: rerun-sdk, imageio, matplotlib).
 Names load lazily::
 
     from spr_reference.viz import FrameCapture, save_rerun, save_video

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from progress_monitor._extras import install_hint
 from spr_reference.viz.annotate import annotate_frame
 from spr_reference.viz.timeline import FrameCapture, episode_frames
 
@@ -38,9 +39,7 @@ def save_video(
     try:
         import imageio.v2 as imageio
     except ImportError:
-        raise ImportError(
-            "videos need imageio: pip install progress-monitor[viz]  (or pip install imageio)"
-        ) from None
+        raise ImportError(f"videos need imageio: {install_hint('viz')}  (or pip install imageio)") from None
     path = Path(path)
     frames: list[Any] = annotated_frames(result, capture, width=width)
     if not frames:
@@ -51,9 +50,7 @@ def save_video(
         try:
             import imageio_ffmpeg  # noqa: F401
         except ImportError:
-            raise ImportError(
-                "MP4 needs imageio-ffmpeg: pip install progress-monitor[viz]  (or write a .gif)"
-            ) from None
+            raise ImportError(f"MP4 needs imageio-ffmpeg: {install_hint('viz')}  (or write a .gif)") from None
     path.parent.mkdir(parents=True, exist_ok=True)
     # Written next to the target and renamed, so a crash never leaves a half-written video.
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
