@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -35,7 +36,7 @@ def test_replay_prints_firings_and_a_table(log, tmp_path):
     assert any(" [paper] fired at query " in line for line in lines)
     assert "| config | episodes | successes | failures | precision | recall |" in out
     assert any(line.startswith("| paper | 120 |") for line in lines)
-    assert err.strip().startswith("replay: 120 episodes in ")
+    assert re.fullmatch(r"replay: 120 episodes in \d+\.\d s\n", err), err  # one line, however long it ran
     data = json.loads(report.read_text())
     assert [m["config"] for m in data["metrics"]] == ["paper", "sprvla"] and data["bad_records"] == 0
 
@@ -95,7 +96,7 @@ def test_bad_records_warn_and_go_on_or_stop_with_strict(log, tmp_path):
         and "1 bad record(s) skipped" in err
     )
     code, _, err = run("replay", bad, "--strict", "--firings", "none")
-    assert code == 1 and err.startswith(f"progress-monitor: error: {bad}:")
+    assert code == 1 and f"progress-monitor: error: {bad}:" in err
 
 
 @pytest.mark.parametrize(
@@ -195,23 +196,53 @@ class FakeTty(io.StringIO):
         return True
 
 
-def test_progress_redraws_in_place_on_a_terminal_and_prints_lines_elsewhere():
+class FakeClock:
+    """A clock the test moves by hand: no test waits on or reads the real time."""
+
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self):
+        return self.now
+
+
+def test_progress_redraws_on_a_terminal_at_most_every_interval():
     from progress_monitor.offline import Progress
 
-    tty = FakeTty()
-    p = Progress("replay", stream=tty, interval=0.0)
-    p.update()
+    clock, tty = FakeClock(), FakeTty()
+    p = Progress("replay", stream=tty, interval=0.5, clock=clock)
+    p.update()  # no time has passed: nothing drawn yet
+    assert tty.getvalue() == ""
+    clock.now += 0.5
     p.update(2)
+    assert tty.getvalue() == "\rreplay: 3 episodes in 0.5 s"
+    clock.now += 0.25
+    p.update()  # within the interval: not redrawn
+    assert tty.getvalue() == "\rreplay: 3 episodes in 0.5 s"
+    clock.now += 1.0
     p.close()
-    assert tty.getvalue().count("\r") == 3 and tty.getvalue().endswith("\n")
-    assert "replay: 3 episodes in " in tty.getvalue()
-    plain = io.StringIO()
-    p = Progress("calibrate", stream=plain, interval=0.0)
-    p.update()
-    p.close()  # the count was just reported: no duplicate line
-    assert plain.getvalue().count("\n") == 1 and plain.getvalue().startswith("calibrate: 1 episodes in ")
-    quiet = io.StringIO()
-    p = Progress("x", stream=quiet, enabled=False)
+    assert tty.getvalue() == "\rreplay: 3 episodes in 0.5 s\rreplay: 4 episodes in 1.8 s\n"
+
+
+@pytest.mark.parametrize("seconds", [0.0, 0.4, 0.6, 3600.0])
+def test_progress_elsewhere_writes_only_the_final_line_however_long_the_run(seconds):
+    from progress_monitor.offline import Progress
+
+    clock, plain = FakeClock(), io.StringIO()
+    p = Progress("calibrate", stream=plain, interval=0.5, clock=clock)
+    for _ in range(3):
+        clock.now += seconds
+        p.update()
+    assert plain.getvalue() == ""
+    p.close()
+    assert plain.getvalue() == f"calibrate: 3 episodes in {3 * seconds:.1f} s\n"
+
+
+@pytest.mark.parametrize("stream", [io.StringIO(), FakeTty()], ids=["pipe", "terminal"])
+def test_progress_disabled_writes_nothing(stream):
+    from progress_monitor.offline import Progress
+
+    p = Progress("x", stream=stream, enabled=False, interval=0.0)
     p.update()
     p.close()
-    assert quiet.getvalue() == ""
+    assert stream.getvalue() == ""

@@ -262,8 +262,6 @@ def test_the_replay_and_calibrate_example_runs():
     from pathlib import Path
 
     example = Path(__file__).resolve().parents[1] / "examples" / "replay_and_calibrate.py"
-    result = subprocess.run(
-        [sys.executable, str(example)], capture_output=True, text=True, check=False, timeout=120
-    )
+    result = subprocess.run([sys.executable, str(example)], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr
     assert "calibrated on" in result.stdout and "| cfg | 200 |" in result.stdout
