@@ -7,6 +7,8 @@ import pathlib
 import subprocess
 import sys
 
+import pytest
+
 import progress_monitor
 
 CORE = pathlib.Path(progress_monitor.__file__).parent
@@ -19,6 +21,8 @@ class Block(importlib.abc.MetaPathFinder):
         if name.split('.')[0] in {blocked!r}:
             raise ImportError('blocked for this test: ' + name)
 sys.meta_path.insert(0, Block())
+import pytest
+
 import progress_monitor
 from progress_monitor import ProgressMonitor, Plan, parse_plan, format_plan
 m = ProgressMonitor.from_preset('paper'); m.reset('task')
@@ -60,3 +64,27 @@ def test_core_never_imports_the_reference_system_anywhere():
             if isinstance(node, ast.Import) and any(a.name.startswith("spr_reference") for a in node.names):
                 offenders.append(path.name)
     assert offenders == []
+
+
+SPR_WITHOUT_NUMPY = """
+import importlib.abc, sys
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in {blocked!r}:
+            raise ModuleNotFoundError(f"No module named {{name!r}}", name=name)
+sys.meta_path.insert(0, Block())
+from spr_reference.cli import main
+sys.exit(main({argv!r}))
+"""
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["collect", "--help"], ["demo", "--out", "x"]])
+def test_spr_on_a_core_only_install_names_the_extra_to_install(argv):
+    """A core-only install has no numpy: ``spr`` says what to install, with no traceback."""
+    code = SPR_WITHOUT_NUMPY.format(blocked=set(HEAVY) - {"spr_reference"}, argv=argv)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert (result.returncode, result.stdout) == (2, "")
+    assert result.stderr == (
+        "spr: error: No module named 'numpy': spr needs the 'sim' extra: "
+        'pip install -e ".[sim]" (from a progress-monitor clone)\n'
+    )

@@ -12,6 +12,9 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Final
+
+from progress_monitor._extras import install_hint
 
 __all__ = ["main"]
 
@@ -143,9 +146,43 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+# The extra that brings each third-party package the subcommands import (pyproject.toml).
+_EXTRA_OF: Final = {
+    **dict.fromkeys(("numpy", "scipy", "h5py", "mujoco", "robosuite", "libero", "tqdm"), "sim"),
+    **dict.fromkeys(("torch", "safetensors"), "model"),
+    **dict.fromkeys(("rerun", "imageio", "imageio_ffmpeg", "PIL"), "viz"),
+    "ray": "ray",
+}
+
+
+def _missing_extra(err: ModuleNotFoundError) -> str | None:
+    """The one-line message for a missing optional dependency, or ``None`` if it is not one."""
+    extra = _EXTRA_OF.get((err.name or "").split(".")[0])
+    if extra is None:
+        return None
+    first = "pip install torch==2.13.0 first (CPU build), then " if extra == "model" else ""
+    return f"spr: error: {err}: spr needs the {extra!r} extra: {first}{install_hint(extra)}"
+
+
+def _report_missing(err: ModuleNotFoundError) -> int:
+    message = _missing_extra(err)
+    if message is None:
+        raise err
+    print(message, file=sys.stderr)
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``spr`` console script."""
-    args = _parser().parse_args(argv)
+    """Entry point of the ``spr`` console script.
+
+    A missing optional dependency (on a core-only install, no numpy: every subcommand, ``--help``
+    included) gives one line naming the extra to install, and exit status 2.
+    """
+    try:
+        parser = _parser()
+    except ModuleNotFoundError as err:
+        return _report_missing(err)
+    args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     _log.setLevel(logging.INFO)
     if getattr(args, "episodes", 1) < 1:
@@ -158,6 +195,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UnknownTaskError as err:
         _log.error("%s", err)
         return 2
+    except ModuleNotFoundError as err:
+        return _report_missing(err)
 
 
 if __name__ == "__main__":
