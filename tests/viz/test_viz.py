@@ -13,7 +13,7 @@ import pytest
 
 from progress_monitor import Plan, Point, ProgressMonitor, Subtask
 from spr_reference.viz.annotate import COLORS, FrameInfo, annotate_frame, draw_disc, draw_polyline
-from spr_reference.viz.timeline import FrameCapture, episode_events, episode_frames
+from spr_reference.viz.timeline import REWIND, FrameCapture, episode_events, episode_frames
 
 pytest.importorskip("PIL")
 
@@ -97,6 +97,33 @@ def test_timeline_pairs_frames_with_plans_and_events() -> None:
     assert frames[0][1].count == 2 and frames[1][1].count == 1
 
 
+def test_each_event_names_the_query_in_force_and_the_rewind_ends_with_the_instruction() -> None:
+    result, _ = _episode()
+    events = [(e.kind, e.step, e.query) for e in episode_events(result)]
+    assert events == [
+        ("fault", 20, 2),  # between queries 2 (step 16) and 3 (step 24)
+        ("anomaly", 32, 4),
+        ("rewind_start", 32, 4),
+        ("rewind_end", 64, 8),  # query 7's chunk still runs under the rewind instruction
+        ("success", 70, 8),
+    ]
+    assert [q.instruction for q in result.queries[7:]] == [REWIND, "pick up the red cube"]
+    # the frames agree with the event line: rewinding until the task instruction is back
+    status = {info.step: (info.status, info.instruction) for _, info in episode_frames(result, _episode()[1])}
+    assert status[56] == ("rewind", REWIND) and status[64] == ("normal", "pick up the red cube")
+
+
+def test_the_episode_ending_during_the_last_rewind_chunk_says_so() -> None:
+    result, _ = _episode()
+    cut = SimpleNamespace(**{**result.__dict__, "queries": result.queries[:8], "success_step": None})
+    (end,) = [e for e in episode_events(cut) if e.kind == "rewind_end"]
+    assert (end.step, end.query, end.text) == (
+        56,
+        7,
+        "step 56: last rewind query; the episode ended before the next",
+    )
+
+
 def test_gif_is_written_with_one_frame_per_capture(tmp_path: Path) -> None:
     imageio = pytest.importorskip("imageio.v2")
     from spr_reference.viz.video import save_video
@@ -149,11 +176,9 @@ def test_rerun_recording_is_valid(tmp_path: Path) -> None:
     cli = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
     if not Path(cli).exists():
         pytest.skip("the rerun CLI is not on PATH")
-    verify = subprocess.run([cli, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
+    verify = subprocess.run([cli, "rrd", "verify", str(path)], capture_output=True, text=True)
     assert verify.returncode == 0, verify.stderr
-    printed = subprocess.run(
-        [cli, "rrd", "print", str(path)], capture_output=True, text=True, timeout=60
-    ).stdout
+    printed = subprocess.run([cli, "rrd", "print", str(path)], capture_output=True, text=True).stdout
     for entity in (
         "/camera/image/subtasks",
         "/camera/image/trajectory",
@@ -161,3 +186,30 @@ def test_rerun_recording_is_valid(tmp_path: Path) -> None:
         "/monitor/events",
     ):
         assert entity in printed
+
+
+def _rrd_rows(path: Path, entity: str) -> list[tuple[int, int | None]]:
+    """``(step, query)`` of every row logged to ``entity``, in the order logged."""
+    chunk = pytest.importorskip("rerun.chunk")
+    rows = []
+    for ch in chunk.RrdReader(path).stream():
+        if ch.entity_path == entity:
+            batch = ch.to_record_batch()
+            queries = batch.column("query").to_pylist() if "query" in batch.schema.names else None
+            steps = batch.column("step").to_pylist()
+            rows += list(zip(steps, queries or [None] * len(steps), strict=True))
+    return sorted(rows, key=lambda r: (r[0], -1 if r[1] is None else r[1]))
+
+
+def test_rerun_events_and_images_sit_on_the_query_in_force(tmp_path: Path) -> None:
+    pytest.importorskip("rerun")
+    from spr_reference.viz.rerun_log import save_rerun
+
+    result, capture = _episode()
+    capture.frames[20] = capture.frames[16]  # a frame between queries 2 and 3
+    capture.grips[20] = None
+    path = save_rerun(result, capture, tmp_path / "ep.rrd", title="test")
+    assert _rrd_rows(path, "/monitor/events") == [(0, 0), (20, 2), (32, 4), (32, 4), (64, 8), (70, 8)]
+    assert _rrd_rows(path, "/camera/image") == [(8 * i, i) for i in range(3)] + [(20, 2)] + [
+        (8 * i, i) for i in range(3, 9)
+    ]

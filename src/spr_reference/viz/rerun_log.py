@@ -1,6 +1,7 @@
 """Save an episode as a rerun recording (``.rrd``), without a viewer.
 
-Entities (timelines ``step``: control step, ``query``: model query index):
+Entities (timelines ``step``: control step, ``query``: model query index; an image or event is on
+the query in force at its step, so both timelines scrub to the same moment):
 
 ==============================  ===========================================================
 entity                          what
@@ -24,7 +25,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from spr_reference.viz.timeline import REWIND, FrameCapture, episode_events, query_info
+from progress_monitor._extras import install_hint
+from spr_reference.viz.timeline import REWIND, FrameCapture, episode_events, query_at, query_info
 
 __all__ = ["save_rerun"]
 
@@ -34,10 +36,19 @@ def _rerun() -> Any:
         import rerun as rr
     except ImportError:
         raise ImportError(
-            "rerun recordings need rerun-sdk: pip install progress-monitor[viz]  "
+            f"rerun recordings need rerun-sdk: {install_hint('viz')}  "
             "(or pip install 'rerun-sdk>=0.41,<0.42')"
         ) from None
     return rr
+
+
+def _set_time(rec: Any, step: int, query: int | None) -> None:
+    """Put what is logged next at ``step`` and (when there is one) at the query in force."""
+    rec.set_time("step", sequence=step)
+    if query is None:
+        rec.disable_timeline("query")
+    else:
+        rec.set_time("query", sequence=query)
 
 
 def save_rerun(
@@ -65,10 +76,10 @@ def save_rerun(
     size = next(iter(capture.frames.values())).shape[1] if capture.frames else 256
     px = size / 256
     if title:
-        rec.set_time("step", sequence=0)
+        _set_time(rec, 0, 0 if result.queries else None)
         rec.log("monitor/events", rr.TextLog(title, level="INFO"))
     for step, image in sorted(capture.frames.items()):
-        rec.set_time("step", sequence=step)
+        _set_time(rec, step, query_at(result, step))
         rec.log("camera/image", rr.Image(image))
         grip = capture.grips.get(step)
         if grip is not None:
@@ -106,7 +117,7 @@ def save_rerun(
         else:
             rec.log("camera/image/trajectory", rr.Clear(recursive=True))
     for event in episode_events(result):
-        rec.set_time("step", sequence=event.step)
+        _set_time(rec, event.step, event.query)
         level = {"fault": "WARN", "anomaly": "WARN", "rewind_start": "WARN"}.get(event.kind, "INFO")
         rec.log("monitor/events", rr.TextLog(event.text, level=level))
     rec.flush()

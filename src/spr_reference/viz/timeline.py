@@ -9,6 +9,7 @@ instruction, the true grip pixel and the events (faults, anomalies, rewind start
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,7 +18,7 @@ from numpy.typing import NDArray
 
 from spr_reference.viz.annotate import FrameInfo
 
-__all__ = ["FrameCapture", "episode_events", "episode_frames", "query_info"]
+__all__ = ["Event", "FrameCapture", "episode_events", "episode_frames", "query_at", "query_info"]
 
 REWIND = "return to initial position"
 
@@ -84,16 +85,34 @@ def query_info(
 
 @dataclass(frozen=True)
 class Event:
-    """One thing that happened: at ``step``, of ``kind`` (fault / anomaly / rewind_start / rewind_end)."""
+    """One thing that happened.
+
+    Attributes:
+        step: the control step.
+        kind: ``fault``, ``anomaly``, ``rewind_start``, ``rewind_end`` or ``success``.
+        text: the line shown in the video and the rerun log.
+        query: the index of the model query in force at ``step`` (the query that raised it, for
+            monitor events); ``None`` before the first query.
+    """
 
     step: int
     kind: str
     text: str
+    query: int | None = None
+
+
+def query_at(result: Any, step: int) -> int | None:
+    """The index of the last query at or before ``step`` (``None`` before the first)."""
+    index = bisect.bisect_right([q.step for q in result.queries], step) - 1
+    return None if index < 0 else index
 
 
 def episode_events(result: Any) -> list[Event]:
     """Faults, anomalies and rewind starts/ends of an :class:`~spr_reference.sim.EpisodeResult`, by step."""
-    events = [Event(int(step), "fault", f"step {step}: fault {name} fired") for name, step in result.faults]
+    events = [
+        Event(int(step), "fault", f"step {step}: fault {name} fired", query_at(result, int(step)))
+        for name, step in result.faults
+    ]
     for i, q in enumerate(result.queries):
         d = q.decision
         if d is None:
@@ -102,18 +121,28 @@ def episode_events(result: Any) -> list[Event]:
             what = f"{d.anomaly.detector} fired at query {i}"
             if d.suppressed:
                 what += f" (suppressed: {d.suppressed})"
-            events.append(Event(q.step, "anomaly", f"step {q.step}: {what}"))
+            events.append(Event(q.step, "anomaly", f"step {q.step}: {what}", i))
         if d.rewind_started:
             mode = (
                 "reverse replay"
                 if getattr(d, "recovery_actions", None)
                 else "rewind: 'return to initial position'"
             )
-            events.append(Event(q.step, "rewind_start", f"step {q.step}: {mode} started"))
+            events.append(Event(q.step, "rewind_start", f"step {q.step}: {mode} started", i))
         if d.rewind_ended:
-            events.append(Event(q.step, "rewind_end", f"step {q.step}: rewind ended, task instruction back"))
+            # The chunk of the last rewind query still runs under the rewind instruction: the
+            # rewind is over when the next query gets the task instruction back.
+            if i + 1 < len(result.queries):
+                step = result.queries[i + 1].step
+                events.append(
+                    Event(step, "rewind_end", f"step {step}: rewind over, task instruction back", i + 1)
+                )
+            else:
+                text = f"step {q.step}: last rewind query; the episode ended before the next"
+                events.append(Event(q.step, "rewind_end", text, i))
     if result.success_step is not None:
-        events.append(Event(result.success_step, "success", f"step {result.success_step}: success"))
+        step = result.success_step
+        events.append(Event(step, "success", f"step {step}: success", query_at(result, step)))
     return sorted(events, key=lambda e: e.step)
 
 
