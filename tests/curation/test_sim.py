@@ -44,7 +44,7 @@ def test_projection_matrix_reproduces_the_recorded_track(sim_demos: Path) -> Non
     demo = read_demos(sim_demos).demos[0]
     env = make_env("lift", EnvConfig(image_size=128))
     try:
-        env.reset(demo.init_state, render=False)
+        env.reset(demo.states[0], render=False)  # a fresh state (init_state -1): its recorded flat state
         camera = CameraProjection.from_camera_model(env.camera_model(), 128, 128)
     finally:
         env.close()
