@@ -1,8 +1,9 @@
-"""The ``spr`` command line: ``spr collect`` records scripted-expert demonstrations.
+"""The ``spr`` command line: ``collect`` (here), ``curate``, ``train``, ``eval`` and ``demo``.
 
-Example::
+``spr collect`` records scripted-expert demonstrations, with 128 px policy images by default, so
+that its output chains into ``spr curate`` and ``spr train``::
 
-    spr collect --task libero_object/0 --episodes 50 --out demos.hdf5 --image-size 128 [--depth] [--wrist]
+    spr collect --task libero_object/0 --episodes 50 --out demos.hdf5 [--image-size 128] [--depth] [--wrist]
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ def _collect(args: argparse.Namespace) -> int:
     for flag in ("depth", "wrist"):
         if getattr(args, flag) and args.image_size < 1:
             _log.error(
-                "--%s needs --image-size (the policy image size), actual value: %s", flag, args.image_size
+                "--%s needs --image-size > 0 (the policy image size), actual value: %s", flag, args.image_size
             )
             return 2
     config = EnvConfig(image_size=args.image_size or 128)
@@ -101,7 +102,11 @@ def _parser() -> argparse.ArgumentParser:
     collect.add_argument("--episodes", type=int, default=50, help="episodes to run (default 50)")
     collect.add_argument("--out", type=Path, required=True, help="output .hdf5 file (written atomically)")
     collect.add_argument(
-        "--image-size", type=int, default=0, help="record policy images of this size (0: none)"
+        "--image-size",
+        type=int,
+        default=128,
+        help="record policy images of this size (default 128; 0: none, and then `spr train` cannot "
+        "use the demos)",
     )
     collect.add_argument(
         "--depth",

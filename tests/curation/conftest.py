@@ -19,14 +19,13 @@ def episode() -> Episode:
 
 @pytest.fixture(scope="session")
 def sim_demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Two lift demos with 128 px images, recorded by the harness (``spr collect``)."""
+    """Two lift demos recorded by the harness as the README says (``spr collect``'s defaults:
+    128 px images, fresh initial states)."""
     pytest.importorskip("robosuite")
     os.environ.setdefault("MUJOCO_GL", "egl")
     from spr_reference.cli import main
 
     path = tmp_path_factory.mktemp("demos") / "lift.hdf5"
-    status = main(
-        ["collect", "--task", "lift", "--episodes", "2", "--image-size", "128", "--out", str(path), "--quiet"]
-    )
+    status = main(["collect", "--task", "lift", "--episodes", "2", "--out", str(path), "--quiet"])
     assert status == 0
     return path

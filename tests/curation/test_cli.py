@@ -17,11 +17,9 @@ from .synthetic import synthetic_episode
 pytest.importorskip("h5py")
 
 
-@pytest.fixture
-def demo_file(tmp_path: Path) -> Path:
+def _write_demos(path: Path, *, images: bool = True) -> Path:
     from spr_reference.sim.recording import DemoWriter
 
-    path = tmp_path / "demos.hdf5"
     settings = {"task": {"family": "robosuite", "env_class": "Stack", "name": "stack"}}
     with DemoWriter(
         path, task="stack", instruction="stack the red cube on the green cube", env_args=settings
@@ -35,12 +33,18 @@ def demo_file(tmp_path: Path) -> Path:
                 "gripper_qpos": np.zeros((n, 2)),
                 "joint_pos": np.zeros((n, 7)),
                 "grip_pixel": np.floor(ep.grip_pixels).astype(np.int16),
-                "agentview_image": ep.frames,
             }
+            if images:
+                obs["agentview_image"] = ep.frames
             w.add(
                 np.zeros((n, 4)), ep.actions, obs, success=True, init_state=seed, instruction=ep.instruction
             )
     return path
+
+
+@pytest.fixture
+def demo_file(tmp_path: Path) -> Path:
+    return _write_demos(tmp_path / "demos.hdf5")
 
 
 def _run(*args: str) -> int:
@@ -93,4 +97,43 @@ def test_errors_are_reported_with_exit_status(
     caplog.clear()
     with caplog.at_level(logging.ERROR):
         assert _run(str(tmp_path / "missing.hdf5"), str(tmp_path / "out2")) == 1
-    assert "missing.hdf5: /: no such file" in caplog.text
+    assert f"curate failed: {tmp_path / 'missing.hdf5'}: no such file\n" in caplog.text
+    assert not (tmp_path / "out2").exists()
+    caplog.clear()
+    with caplog.at_level(logging.ERROR):
+        assert _run(str(tmp_path), str(tmp_path / "out2")) == 1
+    assert f"curate failed: {tmp_path}: not a file\n" in caplog.text
+
+
+def test_demos_without_images_curate_with_a_warning_and_train_names_the_flag(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """``spr collect --image-size 0`` demos: curate says ``spr train`` cannot use them, train says why."""
+    demos = _write_demos(tmp_path / "bare.hdf5", images=False)
+    with caplog.at_level(logging.WARNING):
+        assert _run(str(demos), str(tmp_path / "out")) == 0
+    assert (
+        f"{demos} has no images (spr collect --image-size 0): the records will have none and spr train "
+        "cannot use them; record with --image-size 128 (the default)"
+    ) in caplog.text
+    pytest.importorskip("torch")
+    pytest.importorskip("safetensors")
+    from spr_reference.cli import main
+
+    caplog.clear()
+    with caplog.at_level(logging.ERROR):
+        assert (
+            main(["train", "--data", str(tmp_path / "out"), "--out", str(tmp_path / "run"), "--quiet"]) == 1
+        )
+    assert (
+        "has no image: its demos were recorded without images (spr collect --image-size 0); " in caplog.text
+    )
+    assert "record them with --image-size 128 (the default) and curate again" in caplog.text
+
+
+def test_demos_with_images_curate_without_a_warning(
+    demo_file: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    with caplog.at_level(logging.WARNING):
+        assert _run(str(demo_file), str(tmp_path / "out")) == 0
+    assert "has no images" not in caplog.text

@@ -58,7 +58,7 @@ def test_collect_writes_a_valid_file(demo_file: Path) -> None:
 
 def test_collect_from_the_fixed_states_records_their_indices(tmp_path: Path) -> None:
     out = tmp_path / "fixed.hdf5"
-    args = ["collect", "--task", "lift", "--episodes", "1", "--out", str(out), "--quiet"]
+    args = ["collect", "--task", "lift", "--episodes", "1", "--out", str(out), "--quiet", "--image-size", "0"]
     assert main([*args, "--init-states", "fixed", "--start-state", "3", "--max-steps", "120"]) == 0
     (demo,) = read_demos(out).demos
     assert (demo.init_state, demo.init_seed) == (3, None)

@@ -186,6 +186,12 @@ def run_curate(args: argparse.Namespace) -> int:
         if args.overwrite and args.out.exists():
             shutil.rmtree(args.out)
         episodes = read_hdf5_episodes(args.demos, include_failed=args.include_failed)
+        if episodes and all(ep.frames is None for ep in episodes):
+            _log.warning(
+                "%s has no images (spr collect --image-size 0): the records will have none and "
+                "spr train cannot use them; record with --image-size 128 (the default)",
+                args.demos,
+            )
         pipeline = build_pipeline(args, episodes)
         summary = write_records(
             episodes,

@@ -41,7 +41,10 @@ def samples_from_records(path: str | Path) -> Iterator[Sample]:
         rec = dataset[i]
         where = f"record {i} (demo {rec.demo}, frame {rec.frame}) of {path}"
         if rec.image is None:
-            raise ModelError(f"{where} has no image: curate demonstrations recorded with frames")
+            raise ModelError(
+                f"{where} has no image: its demos were recorded without images (spr collect "
+                "--image-size 0); record them with --image-size 128 (the default) and curate again"
+            )
         actions = getattr(rec, "actions", None)  # the labels' chunk (always written since format 1.x)
         if actions is None:
             actions = rec.plan.actions

@@ -85,14 +85,15 @@ class DemoFileError(ValueError):
 
     Attributes:
         path: the file.
-        where: the HDF5 path of the problem (``"/data/demo_3/actions"``), or ``"/"``.
+        where: the HDF5 path of the problem (``"/data/demo_3/actions"``), ``"/"`` for the file's
+            root, or ``""`` when the problem is the file itself (missing, not HDF5).
     """
 
     def __init__(self, path: str | os.PathLike[str], where: str, detail: str) -> None:
         self.path = str(path)
         self.where = where
         self.detail = detail
-        super().__init__(f"{self.path}: {where}: {detail}")
+        super().__init__(f"{self.path}: {where}: {detail}" if where else f"{self.path}: {detail}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -256,11 +257,11 @@ def read_demos(path: str | os.PathLike[str]) -> DemoFile:
     """
     h5py = _h5py()
     if not Path(path).is_file():
-        raise DemoFileError(path, "/", "no such file")
+        raise DemoFileError(path, "", "no such file" if not Path(path).exists() else "not a file")
     try:
         handle = h5py.File(path, "r")
     except OSError as err:
-        raise DemoFileError(path, "/", f"not a readable HDF5 file ({err})") from None
+        raise DemoFileError(path, "", f"not a readable HDF5 file ({err})") from None
     with handle:
         _check("data" in handle, path, "/", "missing group '/data' (not an spr-demos file)")
         attrs = handle["data"].attrs
