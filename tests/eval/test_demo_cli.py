@@ -38,6 +38,18 @@ def test_eval_cli_rejects_an_unknown_policy(caplog: pytest.LogCaptureFixture, tm
     assert "unknown policy 'gpt'" in caplog.text
 
 
+def test_eval_cli_rejects_an_unknown_task_in_one_short_line_and_writes_nothing(
+    caplog: pytest.LogCaptureFixture, tmp_path: Path
+) -> None:
+    pytest.importorskip("robosuite")
+    out = tmp_path / "results"
+    assert main(["eval", "--tasks", "nosuchtask", "--episodes", "1", "--out", str(out)]) == 2
+    (line,) = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+    assert line.startswith("unknown task or suite 'nosuchtask': use lift, stack, '<suite>/<index>' or ")
+    assert len(line) < 200 and "\n" not in line
+    assert not out.exists()
+
+
 def test_eval_cli_names_a_missing_checkpoint(caplog: pytest.LogCaptureFixture, tmp_path: Path) -> None:
     pytest.importorskip("robosuite")
     code = main(

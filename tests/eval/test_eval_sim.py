@@ -147,8 +147,9 @@ def test_a_libero_suite_name_means_all_its_tasks() -> None:
     from spr_reference.eval.suites import expand_tasks
 
     assert expand_tasks("lift,libero_object") == ["lift", *(f"libero_object/{i}" for i in range(10))]
-    with pytest.raises(KeyError, match="unknown task or suite 'libero_nothing'; use lift, stack"):
+    with pytest.raises(KeyError, match="unknown task or suite 'libero_nothing': use lift, stack") as info:
         expand_tasks("libero_nothing")
+    assert len(str(info.value)) < 300  # the dozens of installed LIBERO-PRO suites are counted, not listed
 
 
 def test_fresh_initial_states_are_seeded_and_marked(tmp_path: Path) -> None:

@@ -37,7 +37,12 @@ def test_libero_pro_suites_are_registered() -> None:
     ("name", "message"),
     [
         ("lfit", "unknown task 'lfit'; use one of ['lift', 'stack'] or '<libero suite>/<index>'"),
-        ("libero_nope/1", "unknown LIBERO suite 'libero_nope'; available suites: "),
+        (
+            "libero_nope/1",
+            "unknown task or suite 'libero_nope': use lift, stack, '<suite>/<index>' or a LIBERO suite "
+            "such as libero_spatial, libero_object, libero_goal, libero_10 (",
+        ),
+        ("libero_objct/1", "suites installed); did you mean libero_object, "),
         ("libero_object/10", "task index of 'libero_object/10' must be in [0, 9], actual value: 10"),
         (
             "libero_object_env/0",

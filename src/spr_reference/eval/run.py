@@ -166,8 +166,8 @@ def evaluate(config: EvalConfig, *, command: str | None = None, report_only: boo
     from spr_reference.eval.report import write_report
 
     out = Path(config.out)
+    jobs = plan_jobs(config)  # bad tasks, suites or policies stop here, before the folder exists
     out.mkdir(parents=True, exist_ok=True)
-    jobs = plan_jobs(config)
     if report_only:
         wanted = {j.job_id for j in jobs}
         return write_report([r for r in load_records(out) if r["job_id"] in wanted], out, command=command)

@@ -174,12 +174,9 @@ def expand_tasks(names: str | list[str]) -> list[str]:
             out.append(name)
             continue
         if name not in libero_suites():
-            from spr_reference.sim import UnknownTaskError
+            from spr_reference.sim.tasks import UnknownTaskError, unknown_task_message
 
-            raise UnknownTaskError(
-                f"unknown task or suite {name!r}; use lift, stack, '<suite>/<index>' or a LIBERO suite: "
-                + ", ".join(libero_suites())
-            )
+            raise UnknownTaskError(unknown_task_message(name, libero_suites()))
         index = 0
         while True:
             try:

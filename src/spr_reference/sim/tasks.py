@@ -107,14 +107,25 @@ def libero_suites() -> list[str]:
     return sorted(libero_modules()["benchmark"].get_benchmark_dict())
 
 
+def unknown_task_message(name: str, suites: list[str]) -> str:
+    """A one-line message for an unknown task or suite: the main forms and the nearest names (the
+    installed LIBERO-PRO variants number in the dozens: they are counted, not listed)."""
+    import difflib
+
+    near = difflib.get_close_matches(name, ["lift", "stack", *suites], n=3, cutoff=0.75)
+    hint = f"; did you mean {', '.join(near)}?" if near else ""
+    return (
+        f"unknown task or suite {name!r}: use lift, stack, '<suite>/<index>' or a LIBERO suite such as "
+        f"libero_spatial, libero_object, libero_goal, libero_10 ({len(suites)} suites installed){hint}"
+    )
+
+
 @functools.cache
 def _libero_suite(suite: str) -> object:
     benchmark = libero_modules()["benchmark"]
     suites = benchmark.get_benchmark_dict()
     if suite not in suites:
-        raise UnknownTaskError(
-            f"unknown LIBERO suite {suite!r}; available suites: {', '.join(sorted(suites))}"
-        )
+        raise UnknownTaskError(unknown_task_message(suite, sorted(suites)))
     chatter = io.StringIO()
     with contextlib.redirect_stdout(chatter):  # LIBERO prints its task order on construction
         instance = suites[suite]()
