@@ -13,7 +13,13 @@ monitor's confirmation window fills); the output says which policy ran.
 Writes ``<out>/demo.rrd`` (rerun), ``<out>/demo.gif`` and ``<out>/demo.mp4`` (annotated; the MP4
 when imageio-ffmpeg is installed), ``<out>/frame_*.png`` (the frames at the fault, the rewind and
 the end), ``<out>/demo_log.jsonl`` (per-query log for
-``progress-monitor replay``) and ``<out>/report.json``; prints a short report.
+``progress-monitor replay``) and ``<out>/report.json``; prints a short report. While it runs
+(about a minute or two on a CPU) it logs each stage and every 50 control steps to stderr
+(``--quiet``: none of that).
+
+The scenario (task, initial state, fault timing) was chosen to show a rewind that helps; the
+report says so, and points to the measured tables of ``docs/results.md``, where the monitor does
+not always help.
 
 Example::
 
@@ -146,6 +152,29 @@ def _save_pngs(result: Any, capture: Any, out: Path) -> list[Path]:
     return paths
 
 
+RESULTS_NOTE: Final = (
+    "this scenario was chosen to show a rewind that helps; over many episodes the monitor does "
+    "not always help: see the measured tables in docs/results.md (success with and without the "
+    "monitor, episodes rescued and lost by a rewind)"
+)
+"""What the printed report says about how representative the demo is."""
+
+PROGRESS_EVERY: Final = 50
+"""Control steps between two progress lines of an episode."""
+
+
+class _StepProgress:
+    """Runner hook: one log line every :data:`PROGRESS_EVERY` control steps (by step, not time)."""
+
+    def __init__(self, label: str, limit: int) -> None:
+        self.label, self.limit = label, limit
+
+    def __call__(self, env: Any, observation: Any, action: Any) -> None:
+        step = int(observation.step)
+        if step and step % PROGRESS_EVERY == 0:
+            _log.info("%s: step %d (limit %d)", self.label, step, self.limit)
+
+
 def _summary(result: Any) -> dict[str, Any]:
     from spr_reference.viz.timeline import episode_events
 
@@ -183,6 +212,7 @@ def run_demo(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     kind, setup = _choose_policy(policy)
+    _log.info("building the %s scene and loading the policy", setup.task)
     env, agent, used = _build(kind, setup)
     fault = setup.fault()
     kwargs: dict[str, Any] = {
@@ -192,9 +222,12 @@ def run_demo(
         "seed": setup.seed,
     }
     capture = FrameCapture(every=every)
-    result = run_episode(env, agent, ProgressMonitor.from_preset("paper"), hooks=[capture], **kwargs)
+    _log.info("episode with the monitor (%s): up to %d steps", used, setup.max_steps)
+    hooks = [capture, _StepProgress("with the monitor", setup.max_steps)]
+    result = run_episode(env, agent, ProgressMonitor.from_preset("paper"), hooks=hooks, **kwargs)
     if result.steps not in capture.frames:  # the last frame, so the video ends on the outcome
         capture(env, env.observe(render=True), None)
+    _log.info("writing the rerun recording, the GIF and the MP4 (%d frames)", len(capture.frames))
     rrd = save_rerun(result, capture, out / "demo.rrd", title=f"task {setup.task}, policy: {used}")
     videos = [save_video(result, capture, out / "demo.gif", fps=6)]
     try:
@@ -219,10 +252,12 @@ def run_demo(
         "fault": fault.model_dump(mode="json"),
         "monitor": "ProgressMonitor preset 'paper'",
         "with_monitor": _summary(result),
-        "files": [str(p) for p in (rrd, *videos, log, *pngs)],
+        "files": [str(p) for p in (rrd, *videos, log, *pngs, out / "report.json")],
     }
     if compare:
-        report["without_monitor"] = _summary(run_episode(env, agent, None, **kwargs))
+        _log.info("the same episode without the monitor, for comparison")
+        hooks = [_StepProgress("without the monitor", setup.max_steps)]
+        report["without_monitor"] = _summary(run_episode(env, agent, None, hooks=hooks, **kwargs))
     env.close()
     report["total_time_s"] = round(time.perf_counter() - start, 1)
     (out / "report.json").write_text(json.dumps(report, indent=2), encoding="utf-8")
@@ -256,11 +291,17 @@ def format_report(report: dict[str, Any]) -> str:
     ]
     if "without_monitor" in report:
         lines.append(f"same episode without the monitor: {_outcome(report['without_monitor'])}")
-    lines += [f"wrote: {', '.join(report['files'])}", f"total time {report['total_time_s']} s"]
+    lines += [
+        f"note: {RESULTS_NOTE}",
+        f"wrote: {', '.join(report['files'])}",
+        f"total time {report['total_time_s']} s",
+    ]
     return "\n".join(lines)
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.quiet:
+        _log.setLevel(logging.WARNING)
     report = run_demo(args.out, policy=args.policy, compare=not args.no_compare, every=args.every)
     print(format_report(report))
     return 0
@@ -280,5 +321,6 @@ def add_demo_parser(commands: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--no-compare", action="store_true", help="skip the run without the monitor")
     p.add_argument("--every", type=int, default=2, help="video frame every N steps (default 2)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(handler=_run)
     return p

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import stat
 from pathlib import Path
 
 import pytest
@@ -26,6 +27,10 @@ def test_demo_detects_the_drop_rewinds_and_recovers(tmp_path: Path) -> None:
     assert "return to initial position" in run["instructions"]
     for name in ("demo.rrd", "demo.gif", "demo.mp4", "demo_log.jsonl", "frame_rewind.png", "report.json"):
         assert (tmp_path / name).stat().st_size > 0
+        assert str(tmp_path / name) in report["files"]
+    # every output has the permissions of a file made the ordinary way (not mkstemp's 0600)
+    outputs = ("demo.gif", "demo.mp4", "report.json")
+    assert len({stat.S_IMODE((tmp_path / name).stat().st_mode) for name in outputs}) == 1
     assert json.loads((tmp_path / "report.json").read_text())["policy"] == report["policy"]
     (episode,) = iter_episodes([tmp_path / "demo_log.jsonl"])
     assert episode.success is True
@@ -75,3 +80,21 @@ def test_demo_and_eval_are_registered(capsys: pytest.CaptureFixture[str]) -> Non
         main(["--help"])
     out = capsys.readouterr().out
     assert "eval" in out and "demo" in out
+
+
+def test_the_printed_report_says_the_scenario_was_chosen_and_lists_every_file() -> None:
+    from spr_reference.demo import RESULTS_NOTE, format_report
+
+    rewind = "return to initial position"
+    run = {"success": True, "success_step": 111, "steps": 111, "rewinds": 1, "counts": [2, 1, 2, 2],
+           "instructions": ["t", "t", rewind, "t"], "events": ["step 31: fault"]}  # fmt: skip
+    report = {"task": "lift", "instruction": "t", "init_state": 0, "policy": "p", "failure": "drop",
+              "fault": {"trigger": {"on": "grasped", "delay": 3}, "duration": 25}, "with_monitor": run,
+              "without_monitor": {**run, "success": False}, "files": ["o/demo.gif", "o/report.json"],
+              "total_time_s": 1.0}  # fmt: skip
+    lines = format_report(report).splitlines()
+    assert "  remaining count per query: 21R2  (R = a query under the rewind instruction)" in lines
+    assert "same episode without the monitor: FAILED after 111 steps" in lines
+    assert f"note: {RESULTS_NOTE}" in lines and "docs/results.md" in RESULTS_NOTE
+    assert "chosen to show a rewind that helps" in RESULTS_NOTE
+    assert "wrote: o/demo.gif, o/report.json" in lines

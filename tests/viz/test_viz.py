@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 import shutil
+import stat
 import subprocess
 from pathlib import Path
 from types import SimpleNamespace
@@ -13,7 +14,13 @@ import pytest
 
 from progress_monitor import Plan, Point, ProgressMonitor, Subtask
 from spr_reference.viz.annotate import COLORS, FrameInfo, annotate_frame, draw_disc, draw_polyline
-from spr_reference.viz.timeline import REWIND, FrameCapture, episode_events, episode_frames
+from spr_reference.viz.timeline import (
+    FAULT_BANNER_STEPS,
+    REWIND,
+    FrameCapture,
+    episode_events,
+    episode_frames,
+)
 
 pytest.importorskip("PIL")
 
@@ -63,8 +70,11 @@ def test_draw_disc_and_polyline_colour_the_right_pixels() -> None:
     assert all(tuple(img[19, x]) == (0, 255, 0) for x in range(20))
 
 
+GREY = (90, 90, 90)
+
+
 def test_annotated_frames_have_a_fixed_size_and_show_the_plan() -> None:
-    image = np.zeros((128, 128, 3), np.uint8)
+    image = np.full((128, 128, 3), GREY[0], np.uint8)
     bare = annotate_frame(image, FrameInfo(step=0, instruction="x"))
     full = annotate_frame(
         image,
@@ -73,15 +83,22 @@ def test_annotated_frames_have_a_fixed_size_and_show_the_plan() -> None:
             instruction="return to initial position",
             count=2,
             subtasks=((128, 128, "a"),),
-            trajectory=((0, 0), (128, 128)),
-            grip=(64, 64),
+            trajectory=((0, 0), (40, 20)),
+            grip=(64, 200),
             status="rewind",
             events=("e1", "e2", "e3"),
+            banner="fault: gripper forced open",
         ),
     )
     assert bare.shape == full.shape == (full.shape[0], 384, 3)
-    assert tuple(full[192, 192]) == COLORS["subtask"]  # the subtask point at the image centre
+    # the subtask goal (image centre, 192, 192) is a hollow ring: what is under it stays visible
+    assert tuple(full[192, 192]) == GREY and tuple(full[192, 196]) == COLORS["subtask"]
+    # the grip site (96, 300) is a thin cross open at its centre
+    assert tuple(full[300, 96]) == GREY and tuple(full[303, 99]) == COLORS["grip"]
     assert tuple(full[-1, -1]) == COLORS["rewind"]  # the status bar
+    # the banner: a band across the top in the fault colour; none without a banner
+    assert tuple(bare[2, 380]) == GREY and tuple(full[2, 380]) != GREY
+    assert np.abs(full[2, 380].astype(int) - COLORS["fault"]).max() < 60
 
 
 def test_timeline_pairs_frames_with_plans_and_events() -> None:
@@ -95,6 +112,14 @@ def test_timeline_pairs_frames_with_plans_and_events() -> None:
     statuses = [info.status for _, info in frames]
     assert "rewind" in statuses
     assert frames[0][1].count == 2 and frames[1][1].count == 1
+
+
+def test_a_fault_is_marked_by_a_banner_for_a_few_steps() -> None:
+    result, capture = _episode()  # the fault fires at step 20
+    banners = {info.step: info.banner for _, info in episode_frames(result, capture)}
+    shown = {step for step, banner in banners.items() if banner}
+    assert shown == {s for s in banners if 20 <= s < 20 + FAULT_BANNER_STEPS} == {24, 32}
+    assert banners[24] == "fault: gripper forced open, the object drops"
 
 
 def test_each_event_names_the_query_in_force_and_the_rewind_ends_with_the_instruction() -> None:
@@ -132,6 +157,8 @@ def test_gif_is_written_with_one_frame_per_capture(tmp_path: Path) -> None:
     path = save_video(result, capture, tmp_path / "ep.gif")
     frames = imageio.mimread(path)
     assert len(frames) == len(capture.frames)
+    (tmp_path / "plain").write_bytes(b"")  # a file made the ordinary way: the permissions to match
+    assert stat.S_IMODE(path.stat().st_mode) == stat.S_IMODE((tmp_path / "plain").stat().st_mode)
     with pytest.raises(
         ValueError, match=re.escape("video suffix must be .gif or .mp4, actual value: '.avi'")
     ):

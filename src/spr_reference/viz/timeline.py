@@ -11,16 +11,37 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
 
 from spr_reference.viz.annotate import FrameInfo
 
-__all__ = ["Event", "FrameCapture", "episode_events", "episode_frames", "query_at", "query_info"]
+__all__ = [
+    "FAULT_BANNERS",
+    "FAULT_BANNER_STEPS",
+    "Event",
+    "FrameCapture",
+    "episode_events",
+    "episode_frames",
+    "fault_banner",
+    "query_at",
+    "query_info",
+]
 
 REWIND = "return to initial position"
+
+FAULT_BANNERS: Final = {
+    "drop_object": "gripper forced open, the object drops",
+    "knock_object": "the object is knocked away",
+    "push_arm": "the arm is pushed",
+    "block_arm": "the arm is blocked",
+}
+"""The banner shown on the video at each fault's moment, by fault kind."""
+
+FAULT_BANNER_STEPS: Final = 16
+"""How many control steps a fault's banner stays on the video (8 frames at ``every=2``)."""
 
 
 class FrameCapture:
@@ -170,6 +191,12 @@ def episode_frames(result: Any, capture: FrameCapture) -> list[tuple[NDArray[np.
             )
             info = query_info(q, step=step, events=so_far, status=status)
         grip = capture.grips.get(step)
-        info = FrameInfo(**{**info.__dict__, "grip": grip})
+        info = FrameInfo(**{**info.__dict__, "grip": grip, "banner": fault_banner(result, step)})
         out.append((capture.frames[step], info))
     return out
+
+
+def fault_banner(result: Any, step: int) -> str | None:
+    """The banner of a fault that fired in the last :data:`FAULT_BANNER_STEPS` steps, if any."""
+    fired = [name for name, at in result.faults if int(at) <= step < int(at) + FAULT_BANNER_STEPS]
+    return None if not fired else "fault: " + "; ".join(FAULT_BANNERS.get(n, n) for n in fired)

@@ -2,7 +2,8 @@
 
 Frames are :func:`~spr_reference.viz.annotate.annotate_frame` renderings of each captured frame.
 ``.gif`` needs only imageio (and Pillow, which it installs); ``.mp4`` (H.264) also needs
-``imageio-ffmpeg`` (both come with the ``viz`` extra). Files are written atomically.
+``imageio-ffmpeg`` (both come with the ``viz`` extra). Files are written atomically, with the
+permissions of any new file (``0o666`` less the umask), not the private ones of a temporary file.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ def save_video(
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     tmp = Path(tmp_name)
+    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; a video is meant to be shared
     try:
         if path.suffix == ".gif":
             imageio.mimsave(tmp, frames, duration=1000.0 / fps, loop=0)
@@ -67,6 +69,13 @@ def save_video(
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    """The process's file-creation mask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _pad16(frame: NDArray[np.uint8]) -> NDArray[np.uint8]:
