@@ -97,10 +97,14 @@ def test_recorder_needs_an_image_size_for_depth_and_wrist() -> None:
         DemoRecorder(wrist=True)
 
 
-def test_collect_refuses_depth_without_images(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    args = ["collect", "--task", "lift", "--episodes", "1", "--out", str(tmp_path / "x.hdf5"), "--depth"]
-    assert main(args) == 2
-    assert "--depth needs --image-size" in caplog.text
+@pytest.mark.parametrize("flag", ["--depth", "--wrist"])
+def test_collect_refuses_depth_without_images(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture, flag: str
+) -> None:
+    args = ["collect", "--task", "lift", "--episodes", "1", "--out", str(tmp_path / "x.hdf5"), flag]
+    assert main([*args, "--image-size", "0"]) == 2
+    assert f"{flag} needs --image-size > 0 (the policy image size), actual value: 0" in caplog.text
+    assert not (tmp_path / "x.hdf5").exists()
 
 
 def _write(path: Path, n: int, extra: dict[str, np.ndarray]) -> None:

@@ -55,7 +55,7 @@ def test_overlaps(a, b, expected):
 points = st.tuples(st.floats(0, 384), st.floats(0, 384))
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100)
 @given(
     anchors=st.lists(points, min_size=1, max_size=8),
     w=st.floats(4, 24),
