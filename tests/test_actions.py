@@ -239,3 +239,67 @@ def test_rows_of_the_wrong_width():
         PlanError, match=re.escape("an action must have 7 values (the length of q01), actual length: 6")
     ):
         molmoact_decoder().decode_row(["1"] * 6)
+
+
+# --- issue 14 item 8: MolmoAct's unknown-token policy, vocab_size and the norm_stats layout -------
+
+QWEN2_VOCAB_SIZE = 151643  # Qwen2Tokenizer.from_pretrained("Qwen/Qwen2-7B").vocab_size
+
+
+@pytest.mark.parametrize(
+    ("lookup", "kind"),
+    [
+        ({}.__getitem__, "token_to_bin"),
+        (lambda token: None, "token_to_id"),  # HF convert_tokens_to_ids without an unknown token
+        ({}.__getitem__, "token_to_id"),
+    ],
+)
+def test_unknown_tokens_become_bin_0_with_on_unknown_bin0(lookup, kind):
+    extra = {"vocab_size": QWEN2_VOCAB_SIZE} if kind == "token_to_id" else {}
+    lenient = ActionDecoder(**{kind: lookup}, **extra, on_unknown="bin0")
+    assert lenient.bin_index("x") == 0
+    with pytest.raises(PlanError, match=re.escape(f"{kind} ")):
+        ActionDecoder(**{kind: lookup}, **extra).bin_index("x")
+
+
+def test_on_unknown_is_checked_and_passed_by_from_norm_stats():
+    with pytest.raises(
+        ConfigError, match=re.escape("on_unknown: must be 'raise' or 'bin0', actual value: 'zero'")
+    ):
+        ActionDecoder(token_to_bin=int, on_unknown="zero")  # type: ignore[arg-type]
+    stats = {"q01": [-1.0, -1.0], "q99": [1.0, 1.0]}
+    decoder = ActionDecoder.from_norm_stats(stats, token_to_bin={}.__getitem__, on_unknown="bin0")
+    assert decoder.decode_row(["?", "?"]) == (BIN_CENTERS[0], BIN_CENTERS[0])
+
+
+def test_the_unk_id_of_qwen2_is_bin_0_under_molmoacts_rule():
+    # Qwen2's convert_tokens_to_ids maps an unknown token to <|endoftext|> = 151643 = vocab_size.
+    decoder = ActionDecoder(token_to_id=lambda token: QWEN2_VOCAB_SIZE, vocab_size=QWEN2_VOCAB_SIZE)
+    assert decoder.bin_index("unknown") == 0
+
+
+@pytest.mark.parametrize(
+    ("vocab_size", "error"),
+    [
+        (QWEN2_VOCAB_SIZE, 0.0),
+        (QWEN2_VOCAB_SIZE + 3, 3 * 2 / 255),  # len(tokenizer) with Qwen2's 3 special tokens
+    ],
+)
+def test_vocab_size_offsets(vocab_size, error):
+    true_id = QWEN2_VOCAB_SIZE - 1 - 100  # bin 100 under the base vocabulary size
+    decoder = ActionDecoder(token_to_id=lambda token: true_id, vocab_size=vocab_size)
+    got = decoder.decode_row(["t"])[0]
+    assert got - BIN_CENTERS[100] == pytest.approx(error)
+
+
+def test_from_norm_stats_reads_a_dataset_entry_and_names_the_whole_dict():
+    entry = {"action": {"q01": [0.0, 0.0], "q99": [2.0, 2.0], "mask": [True, True]}, "num_transitions": 9}
+    decoder = ActionDecoder.from_norm_stats(entry, token_to_bin=int)
+    assert decoder.q01 == (0.0, 0.0) and decoder.mask == (True, False)
+    whole = {"libero_object_no_noops_modified": entry}
+    message = (
+        "stats.q01: is missing; these look like the whole norm_stats (one entry per dataset): "
+        "pass norm_stats[unnorm_key]['action'], actual value: ['libero_object_no_noops_modified']"
+    )
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        ActionDecoder.from_norm_stats(whole, token_to_bin=int)

@@ -15,7 +15,7 @@ import math
 import operator
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Final, cast
+from typing import Any, Final, Literal, cast
 
 from progress_monitor.errors import ConfigError, PlanError
 
@@ -70,6 +70,10 @@ class ActionDecoder:
     - ``token_to_bin(token) -> int``: the bin index directly (clipped to ``0..254``), or
     - ``token_to_id(token) -> int`` and ``vocab_size``: MolmoAct's rule,
       ``bin = vocab_size - id - 1`` clipped to ``0..254`` (the last vocabulary id is bin 0).
+      ``vocab_size`` is the *base* tokenizer's ``tokenizer.vocab_size`` (151643 for Qwen2-7B), as in
+      MolmoAct's and SPR's ``parse_action``: not ``len(tokenizer)`` (151646 with Qwen2's special
+      tokens: every bin 3 off, 0.0235 in normalised units) nor the model config's ``vocab_size``
+      (152064: 421 bins off, clipped to the far end of the range, about 2 off).
 
     Without ``q01``/``q99`` the decoder returns normalised values in ``(-1, 1)`` for rows of any
     width. With them, every row must have ``len(q01)`` values, and dimension ``d`` is
@@ -77,10 +81,16 @@ class ActionDecoder:
     in float64; MolmoAct casts its statistics to float32 first, so results can differ from its
     own in the 7th significant digit.
 
-    A callable that raises ``LookupError``, ``ValueError``, ``TypeError`` or ``ArithmeticError``
-    (an unknown token) makes :meth:`bin_index` raise :class:`~progress_monitor.errors.PlanError`;
-    :func:`~progress_monitor.parser.parse_plan` reports it as a ``PlanParseError`` on
-    ``"actions"``. Invalid configuration raises :class:`~progress_monitor.errors.ConfigError`.
+    **Unknown tokens.** A callable that raises ``LookupError``, ``ValueError``, ``TypeError`` or
+    ``ArithmeticError``, or returns ``None`` (HF ``convert_tokens_to_ids`` without an unknown
+    token), marks an unknown token. With ``on_unknown="raise"`` (the default) :meth:`bin_index`
+    raises :class:`~progress_monitor.errors.PlanError` and
+    :func:`~progress_monitor.parser.parse_plan` reports a ``PlanParseError`` on ``"actions"``.
+    With ``on_unknown="bin0"`` the token decodes as bin 0, as MolmoAct does (it replaces an
+    unknown id by ``vocab_size``: ``vocab_size - vocab_size - 1`` clipped to 0). Note that
+    Qwen2's own ``convert_tokens_to_ids`` maps an unknown token to ``<|endoftext|>`` (151643 =
+    ``vocab_size``), which the rule already sends to bin 0 under either setting. Invalid
+    configuration raises :class:`~progress_monitor.errors.ConfigError`.
 
     Args:
         token_to_bin: maps a token string to its bin index.
@@ -89,6 +99,7 @@ class ActionDecoder:
         q01: per-dimension 1st percentile of the training actions.
         q99: per-dimension 99th percentile; ``q99[d] >= q01[d]``.
         mask: per-dimension flag, true where the value is un-normalised.
+        on_unknown: ``"raise"`` (reject an unknown token) or ``"bin0"`` (MolmoAct's behaviour).
 
     Example:
         >>> decoder = ActionDecoder(token_to_bin=int, q01=(-0.5, 0.0), q99=(0.5, 1.0),
@@ -103,9 +114,12 @@ class ActionDecoder:
     q01: Sequence[float] | None = None
     q99: Sequence[float] | None = None
     mask: Sequence[bool] | None = None
+    on_unknown: Literal["raise", "bin0"] = "raise"
 
     def __post_init__(self) -> None:
         self._check_lookup()
+        if self.on_unknown not in ("raise", "bin0"):
+            raise ConfigError("on_unknown", self.on_unknown, "must be 'raise' or 'bin0'")
         if (self.q01 is None) != (self.q99 is None):
             missing = "q99" if self.q99 is None else "q01"
             raise ConfigError(missing, None, "q01 and q99 must be given together")
@@ -163,15 +177,24 @@ class ActionDecoder:
         token_to_id: Callable[[str], int] | None = None,
         vocab_size: int | None = None,
         gripper_normalised: bool = True,
+        on_unknown: Literal["raise", "bin0"] = "raise",
     ) -> ActionDecoder:
         """A decoder from a MolmoAct/OpenVLA action statistics dict (``q01``, ``q99``, ``mask``).
 
+        MolmoAct and SPR keep their statistics in the model config as ``norm_stats``, one entry per
+        dataset (the ``unnorm_key``, e.g. ``"libero_object_no_noops_modified"``), each holding
+        ``{"action": {"q01": [...], "q99": [...], "mask": [...], "mean": ..., "std": ..., "min": ...,
+        "max": ...}, "proprio": {...}, "num_transitions": ..., "num_trajectories": ...}``. Pass
+        ``norm_stats[unnorm_key]["action"]``, or ``norm_stats[unnorm_key]`` (its ``"action"`` entry
+        is taken); only ``q01``, ``q99`` and the optional ``mask`` are read.
+
         Args:
-            stats: the ``"action"`` entry of a dataset's ``norm_stats``; ``mask`` is optional.
+            stats: the ``"action"`` entry of a dataset's ``norm_stats`` (or the dataset's entry).
             token_to_bin: see :class:`ActionDecoder`.
             token_to_id: see :class:`ActionDecoder`.
             vocab_size: see :class:`ActionDecoder`.
             gripper_normalised: leave the last dimension normalised, as MolmoAct always does.
+            on_unknown: see :class:`ActionDecoder`.
 
         Example:
             >>> stats = {"q01": [-1.0, -1.0], "q99": [1.0, 1.0]}
@@ -180,8 +203,17 @@ class ActionDecoder:
         """
         if not isinstance(stats, Mapping):
             raise ConfigError("stats", stats, "must be a mapping with q01 and q99")
+        if "q01" not in stats and isinstance(stats.get("action"), Mapping):
+            stats = stats["action"]
         for key in ("q01", "q99"):
             if key not in stats:
+                if stats and all(isinstance(v, Mapping) and "action" in v for v in stats.values()):
+                    raise ConfigError(
+                        f"stats.{key}",
+                        sorted(map(str, stats)),
+                        "is missing; these look like the whole norm_stats (one entry per dataset): "
+                        "pass norm_stats[unnorm_key]['action']",
+                    )
                 raise ConfigError(f"stats.{key}", None, "is missing")
         q01 = _float_tuple("q01", stats["q01"])
         raw_mask = stats.get("mask")
@@ -197,6 +229,7 @@ class ActionDecoder:
             q01=q01,
             q99=stats["q99"],
             mask=mask,
+            on_unknown=on_unknown,
         )
 
     @property
@@ -211,12 +244,17 @@ class ActionDecoder:
             >>> ActionDecoder(token_to_id=lambda t: 1000 - int(t), vocab_size=1000).bin_index("3")
             2
         """
-        if self.token_to_bin is not None:
-            raw = _call(self.token_to_bin, "token_to_bin", token)
-        else:
-            # Both set: __post_init__ checked it.
-            lookup = cast("Callable[[str], int]", self.token_to_id)
-            raw = cast(int, self.vocab_size) - _call(lookup, "token_to_id", token) - 1
+        try:
+            if self.token_to_bin is not None:
+                raw = _call(self.token_to_bin, "token_to_bin", token)
+            else:
+                # Both set: __post_init__ checked it.
+                lookup = cast("Callable[[str], int]", self.token_to_id)
+                raw = cast(int, self.vocab_size) - _call(lookup, "token_to_id", token) - 1
+        except PlanError:
+            if self.on_unknown == "bin0":
+                return 0
+            raise
         return 0 if raw < 0 else min(raw, _LAST_BIN)
 
     def decode_bins(self, bins: Sequence[int]) -> tuple[float, ...]:
@@ -250,6 +288,12 @@ class ActionDecoder:
 
 def _call(lookup: Callable[[str], int], name: str, token: str) -> int:
     try:
-        return operator.index(lookup(token))
+        value = lookup(token)
     except _CALLABLE_ERRORS as err:
+        raise PlanError(f"{name} failed on action token {token!r}: {err!r}") from None
+    if value is None:
+        raise PlanError(f"{name} returned None for action token {token!r} (an unknown token)")
+    try:
+        return operator.index(value)
+    except TypeError as err:
         raise PlanError(f"{name} failed on action token {token!r}: {err!r}") from None

@@ -15,8 +15,8 @@ from progress_monitor.detectors import (
     Detector,
     TrajectoryStagnation,
 )
-from progress_monitor.errors import PlanParseError, StateError
-from progress_monitor.parser import parse_plan
+from progress_monitor.errors import StateError
+from progress_monitor.parser import parse_for_monitor
 from progress_monitor.plan import Plan
 from progress_monitor.recovery import ReverseReplay
 from progress_monitor.rewind import RewindScheduler
@@ -42,6 +42,8 @@ class Decision(NamedTuple):
         subtask_count: the remaining-subtask count read at this query, if any.
         parse_error: why the answer could not be (fully) read, else ``None``.
         recovery_actions: with ``rewind.mode="reverse_replay"``, the actions to execute now.
+        plan: the plan the monitor read from the answer (``None`` when it could not read one), so
+            that a loop or a log needs no second parse.
     """
 
     step: int
@@ -55,6 +57,7 @@ class Decision(NamedTuple):
     subtask_count: int | None = None
     parse_error: str | None = None
     recovery_actions: tuple[tuple[float, ...], ...] | None = None
+    plan: Plan | None = None
 
     @property
     def mode(self) -> Literal["normal", "rewind"]:
@@ -83,6 +86,7 @@ class Decision(NamedTuple):
             "recovery_actions": None
             if self.recovery_actions is None
             else [list(a) for a in self.recovery_actions],
+            "plan": None if self.plan is None else self.plan.to_dict(),
         }
 
     @classmethod
@@ -90,6 +94,7 @@ class Decision(NamedTuple):
         """Rebuild a decision from :meth:`to_event` output."""
         anomaly = event.get("anomaly")
         actions = event.get("recovery_actions")
+        plan = event.get("plan")
         return cls(
             step=int(event["step"]),
             instruction=str(event["instruction"]),
@@ -102,6 +107,7 @@ class Decision(NamedTuple):
             subtask_count=event.get("subtask_count"),
             parse_error=event.get("parse_error"),
             recovery_actions=None if actions is None else tuple(tuple(map(float, a)) for a in actions),
+            plan=None if plan is None else Plan.from_dict(plan),
         )
 
 
@@ -194,11 +200,7 @@ class ProgressMonitor:
             return None, "no answer"
         if not isinstance(answer, str):
             raise TypeError(f"answer must be a str, a Plan or None, actual type: {type(answer).__name__}")
-        try:
-            plan = parse_plan(answer, strict=self._strict, action_decoder=self.action_decoder)
-        except PlanParseError as err:
-            return None, str(err)
-        return plan, ("; ".join(plan.problems) if plan.problems else None)
+        return parse_for_monitor(answer, strict=self._strict, action_decoder=self.action_decoder)
 
     def step(
         self,
@@ -265,6 +267,7 @@ class ProgressMonitor:
             None if plan is None else plan.count,
             error,
             recovery,
+            plan,
         )
         self._decisions.append(decision)
         return decision

@@ -26,7 +26,7 @@ from progress_monitor.plan import (
     Subtask,
 )
 
-__all__ = ["MAX_TEXT_LENGTH", "parse_plan"]
+__all__ = ["MAX_TEXT_LENGTH", "parse_for_monitor", "parse_plan"]
 
 MAX_TEXT_LENGTH: Final = 65536
 """Longest answer accepted, in characters (64 KiB); longer text is rejected unread."""
@@ -35,17 +35,31 @@ MAX_TEXT_LENGTH: Final = 65536
 # can skip ahead to those characters instead of trying all alternatives at every position.
 _FIELD: Final = re.compile(
     r"""[tT<](?:
-      (?P<depth>(?i:he\s+depth\s+map\s+(?:of\s+the\s+first\s+image\s+)?is\b))
+      (?P<depth>(?i:he\s+depth\s+map\s+(?:of\s+the\s+(?:first\s+)?image\s+)?is\b))
     | (?P<depth_start>(?i:depth_start>))
     | (?P<count>(?i:he\s+number\s+of\s+(?:remaining\s+)?subtasks?\s+is\b))
     | (?P<goals>(?i:he\s+subtask\s+goals\s+are\b(?:\s*:)?))
     | (?P<positions>(?i:he\s+positions\s+of\s+(?:the\s+)?subtask\s+goals\s+are\b(?:\s*:)?))
-    | (?P<trajectory>(?i:he\s+trajectory\s+of\s+the\s+end\s+effector\s+
-                         (?:in\s+the\s+first\s+image\s+)?is\b))
+    | (?P<trajectory>(?i:he\s+trajectory\s+of\s+the\s+(?:(?:left|right)\s+)?end\s+effector\s+
+                         (?:in\s+the\s+first\s+image\s+)?(?:to\s+reach\s+the\s+next\s+subtask\s+goal\s+)?is\b))
     | (?P<actions>(?i:he\s+action\s+that\s+the\s+robot\s+should\s+take\s+is\b))
     )""",
     re.VERBOSE,
 )
+# What looks like the start of a known field's phrase, up to its verb: a match that is not a phrase
+# _FIELD reads (and is not inside a value just read) is reported instead of silently ignored.
+# Bounded: at most 80 characters between the words and the verb, no sentence punctuation.
+_NEAR_FIELD: Final = re.compile(
+    r"""[tT](?i:he\s+(?:
+      (?P<depth>depth\s+map)
+    | (?P<count>number\s+of\s+(?:remaining\s+)?subtasks?)
+    | (?P<subtasks>subtask\s+goals|positions\s+of\s+(?:the\s+)?subtask\s+goals)
+    | (?P<trajectory>trajectory\s+of\s+the)
+    | (?P<actions>action\s+that\s+the\s+robot\s+should\s+take)
+    )\b[^.,;:!?\[\]<>]{0,80}?\b(?:is|are)\b)""",
+    re.VERBOSE,
+)
+_ARM: Final = re.compile(r"\b(left|right)\s+end\b", re.IGNORECASE)
 _FIELD_OF_GROUP: Final = {"depth_start": "depth", "goals": "subtasks", "positions": "subtasks"}
 
 _DEPTH_START: Final = re.compile(r"\s*<depth_start>", re.IGNORECASE)
@@ -104,53 +118,123 @@ def parse_plan(text: str, *, strict: bool = True, action_decoder: ActionDecoder 
         >>> parse_plan("The number of subtasks is 99.", strict=False).problems[0]
         "count: must be in [0, 64], actual value: 99 (at character 26: 'e number of subtasks is 99.')"
     """
-    if not isinstance(text, str):
-        detail = f"the answer must be a str, actual type: {type(text).__name__}"
-        return _text_problem(detail, "", strict)
-    if len(text) > MAX_TEXT_LENGTH:
-        detail = f"the answer must be at most {MAX_TEXT_LENGTH} characters, actual length: {len(text)}"
-        return _text_problem(detail, text, strict)
-    if not text or text.isspace():
-        return _text_problem("the answer is empty", text, strict)
-
-    values: dict[str, object] = {}
-    first_seen: dict[str, int] = {}
-    problems: list[str] = []
-    pos = 0
-    while (match := _FIELD.search(text, pos)) is not None:
-        group = match.lastgroup or ""
-        field = _FIELD_OF_GROUP.get(group, group)
-        try:
-            if field in first_seen:
-                detail = f"appears more than once (first at character {first_seen[field]})"
-                raise _error(field, detail, text, match.start())
-            first_seen[field] = match.start()
-            values[field] = None
-            values[field], pos = _READERS[group](text, match.end(), action_decoder)
-        except PlanParseError as err:
-            if strict:
-                raise
-            problems.append(str(err))
-            pos = match.end()
-    if not values:
-        detail = (
-            "found none of the known phrases (depth map, number of subtasks, subtask goals, "
-            "trajectory, action)"
-        )
-        return _text_problem(detail, text, strict)
+    values, errors = _scan(text, strict, action_decoder)
+    problems = tuple(str(err) for err in errors)
     try:
-        return Plan(**values, problems=tuple(problems))  # type: ignore[arg-type]
+        return Plan(**values, problems=problems)  # type: ignore[arg-type]
     except PlanError as err:  # unreachable when the readers check what Plan checks
         if strict:
             raise PlanParseError(str(err), field="text", text=text, position=0) from None
         return Plan(problems=(*problems, f"text: {err}"))
 
 
-def _text_problem(detail: str, text: str, strict: bool) -> Plan:
+def parse_for_monitor(
+    text: str, *, strict: bool = False, action_decoder: ActionDecoder | None = None
+) -> tuple[Plan | None, str | None]:
+    """How the monitor (live, and offline replay) reads an answer: ``(plan or None, problem or None)``.
+
+    The monitor never reads the actions, so the action field never decides whether an answer is
+    readable: action tokens without a decoder, or a malformed action list, leave ``actions=None``
+    and are reported in the problem string only. With ``strict=False`` every other field is read
+    on its own, as the public SPR code does (a trajectory x of 256 leaves the count readable);
+    with ``strict=True`` a flaw in any other field makes the whole answer unreadable (``None``).
+
+    Example:
+        >>> text = "The number of subtasks is 2. The trajectory of the end effector is [[256, 0]]."
+        >>> plan, problem = parse_for_monitor(text)
+        >>> plan.count, plan.trajectory, problem.split(" (at")[0]
+        (2, None, 'trajectory: x must be in [0, 255], actual value: 256')
+        >>> parse_for_monitor(text, strict=True)[0] is None
+        True
+    """
+    values, errors = _scan(text, False, action_decoder)
+    problem = "; ".join(str(err) for err in errors) or None
+    if strict and any(err.field != "actions" for err in errors):
+        return None, problem
+    try:
+        return Plan(**values, problems=tuple(str(err) for err in errors)), problem  # type: ignore[arg-type]
+    except PlanError as err:  # unreachable when the readers check what Plan checks
+        return None, f"text: {err}"
+
+
+def _scan(
+    text: str, strict: bool, action_decoder: ActionDecoder | None
+) -> tuple[dict[str, object], list[PlanParseError]]:
+    """The field values read and the problems met (strict: the first problem raises)."""
+    if not isinstance(text, str):
+        detail = f"the answer must be a str, actual type: {type(text).__name__}"
+        return {}, [_text_problem(detail, "", strict)]
+    if len(text) > MAX_TEXT_LENGTH:
+        detail = f"the answer must be at most {MAX_TEXT_LENGTH} characters, actual length: {len(text)}"
+        return {}, [_text_problem(detail, text, strict)]
+    if not text or text.isspace():
+        return {}, [_text_problem("the answer is empty", text, strict)]
+
+    values: dict[str, object] = {}
+    first_seen: dict[str, int] = {}
+    errors: list[PlanParseError] = []
+    spans: list[tuple[int, int]] = []  # (phrase start, value end) of every phrase read
+    pos = 0
+    while (match := _FIELD.search(text, pos)) is not None:
+        group = match.lastgroup or ""
+        field = _FIELD_OF_GROUP.get(group, group)
+        # A bimanual answer writes the left, then the right end effector: each is its own slot,
+        # and the plan keeps the first trajectory written.
+        arm = _ARM.search(match.group()) if field == "trajectory" else None
+        slot = field if arm is None else f"{field}:{arm.group(1).lower()}"
+        try:
+            if slot in first_seen:
+                detail = f"appears more than once (first at character {first_seen[slot]})"
+                raise _error(field, detail, text, match.start())
+            first_seen[slot] = match.start()
+            value, pos = _READERS[group](text, match.end(), action_decoder)
+            if field not in values:
+                values[field] = value
+            spans.append((match.start(), pos))
+        except PlanParseError as err:
+            if strict:
+                raise
+            values.setdefault(field, None)
+            errors.append(err)
+            pos = match.end()
+            spans.append((match.start(), pos))
+    errors.extend(_unread_phrases(text, spans, strict))
+    if not values and not errors:
+        detail = (
+            "found none of the known phrases (depth map, number of subtasks, subtask goals, "
+            "trajectory, action)"
+        )
+        errors.append(_text_problem(detail, text, strict))
+    return values, errors
+
+
+def _unread_phrases(text: str, spans: list[tuple[int, int]], strict: bool) -> list[PlanParseError]:
+    """A known field's phrase that the parser does not read, outside every value read, is a problem.
+
+    A phrase directly followed by a value read by another phrase (``... is <DEPTH_START>``) is not.
+    """
+    starts = {start for start, _ in spans}
+    errors = []
+    for near in _NEAR_FIELD.finditer(text):
+        at = near.start()
+        if any(start <= at < end for start, end in spans) or _skip(text, near.end()) in starts:
+            continue
+        field = near.lastgroup or "text"
+        phrase = " ".join(near.group().split())
+        error = _error(
+            field, f"the phrase {phrase!r} is not one the parser reads (see docs/format.md)", text, at
+        )
+        if strict:
+            raise error
+        errors.append(error)
+    return errors
+
+
+def _text_problem(detail: str, text: str, strict: bool) -> PlanParseError:
     error = PlanParseError(detail, field="text", text=text, position=0)
     if strict:
         raise error
-    return Plan(problems=(str(error),))
+    return error
 
 
 def _skip(text: str, pos: int) -> int:

@@ -29,13 +29,14 @@ def _paper() -> MonitorConfig:
 
 def _sprvla() -> MonitorConfig:
     """The public SPR evaluation code: counts only (rise by 1 or collapse by 2, confirmed against
-    the 3rd and 4th newest readings), no stagnation check, unparseable queries skipped."""
+    the 3rd and 4th newest readings), no stagnation check, unparseable queries skipped. Each field
+    is read on its own, as the public parser does: a flawed trajectory leaves the count readable."""
     return MonitorConfig(
         count=CountRegressionConfig(window=4, confirm=2, rise=1, drop=2, on_missing="skip"),
         stagnation=TrajectoryStagnationConfig(enabled=False),
         rewind=RewindConfig(steps=3, cooldown=0, max_rewinds=None),
         combine="any",
-        parse="strict",
+        parse="lenient",
     )
 
 

@@ -19,10 +19,9 @@ from dataclasses import dataclass
 from progress_monitor.actions import ActionDecoder
 from progress_monitor.config import MonitorConfig
 from progress_monitor.detectors import Detector
-from progress_monitor.errors import PlanParseError
 from progress_monitor.monitor import build_detector
 from progress_monitor.offline.logs import Episode, QueryRecord
-from progress_monitor.parser import parse_plan
+from progress_monitor.parser import parse_for_monitor
 from progress_monitor.plan import Plan
 
 __all__ = ["EpisodeReplay", "Firing", "replay", "replay_episode"]
@@ -80,20 +79,13 @@ class EpisodeReplay:
 def read_plan(
     record: QueryRecord, *, strict: bool, action_decoder: ActionDecoder | None = None
 ) -> Plan | None:
-    """The plan of one recorded query as a monitor with ``parse`` = strict/lenient would read it.
-
-    Action tokens cannot be decoded offline without ``action_decoder``; since no detector reads the
-    actions, a strict parse that fails on the actions alone falls back to the rest of the answer.
+    """The plan of one recorded query exactly as a live monitor with ``parse`` = strict/lenient
+    reads it (:func:`~progress_monitor.parser.parse_for_monitor`): the action field never decides
+    whether the answer is readable. Without answer text, the recorded plan is used.
     """
     if record.answer is None:
         return record.plan
-    try:
-        return parse_plan(record.answer, strict=strict, action_decoder=action_decoder)
-    except PlanParseError as err:
-        if err.field != "actions":
-            return None
-    lenient = parse_plan(record.answer, strict=False, action_decoder=action_decoder)
-    return lenient if all(p.startswith("actions:") for p in lenient.problems) else None
+    return parse_for_monitor(record.answer, strict=strict, action_decoder=action_decoder)[0]
 
 
 def _detector(spec: MonitorConfig | Detector) -> tuple[Detector, bool]:
