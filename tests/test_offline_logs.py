@@ -16,6 +16,7 @@ from progress_monitor import Plan, Point, ProgressMonitor, StateError, Subtask, 
 from progress_monitor.offline import (
     ROLLOUT_FORMAT,
     LogFormatError,
+    PartialRecordError,
     RolloutLogWriter,
     detect_format,
     expand_sources,
@@ -178,7 +179,7 @@ def test_spr_layouts(tmp_path, layout):
     assert episode.task == (TASK if layout == "object" else None)
 
 
-def test_spr_labels_rewinds_sampling_and_float_coordinates(tmp_path):
+def test_spr_labels_rewinds_failed_queries_and_float_coordinates(tmp_path):
     frames = spr_frames([2, 2, 3, 3, 2, 2], reset=(2, 3))
     frames[0]["trajectory"] = [[10.0, 20.0]]
     frames.insert(1, {"timestep": 4, "subtask_count": None, "trajectory": None, "done": False})
@@ -186,13 +187,15 @@ def test_spr_labels_rewinds_sampling_and_float_coordinates(tmp_path):
     path.write_text(json.dumps(frames))
     (episode,) = iter_episodes([path])
     assert episode.success is False  # done never true
-    assert len(episode.queries) == 6  # the frame without a prediction is no query
-    assert [q.rewinding for q in episode.queries] == [False, False, True, True, False, False]
+    # the all-null frame is a failed model call: a query without a reading (the public loop logs one)
+    assert len(episode.queries) == 7 and episode.queries[1].plan is None
+    # reset_mode is one query ahead: query q was answered under the rewind prompt when the frames of
+    # query q - 1 carry reset_mode true
+    assert [q.rewinding for q in episode.queries] == [False, False, False, False, True, True, False]
     assert episode.queries[0].plan.trajectory == (Point(10, 20),)
+    assert episode.extra["frames_per_query"] == 1 and episode.extra["frames_per_query_source"] == "inferred"
     (labelled,) = iter_episodes([path], labels={"ep": True})
     assert labelled.success is True
-    (sampled,) = iter_episodes([path], query_every=2)
-    assert [q.plan.count for q in sampled.queries] == [2, 3, 2]
 
 
 def test_detect_format_table(tmp_path):
@@ -289,13 +292,16 @@ def test_missing_spr_fields_are_named(tmp_path):
     assert len(episode.queries) == 1
 
 
-def test_bad_spr_prediction_is_a_query_without_a_plan(tmp_path):
+def test_a_bad_spr_field_keeps_the_others(tmp_path):
     path = tmp_path / "ep.json"
     path.write_text(json.dumps([{"timestep": 0, "subtask_count": 1, "trajectory": [[300, 2]]}]))
     errors = []
     (episode,) = iter_episodes([path], on_error=errors.append)
-    assert episode.queries[0].plan is None
-    assert "frame 0: bad prediction: trajectory[0].x must be in [0, 255], actual value: 300" in str(errors[0])
+    assert episode.queries[0].plan.count == 1 and episode.queries[0].plan.trajectory is None
+    assert [str(e) for e in errors] == [
+        f"{path}: frame 0: trajectory: trajectory[0].x must be in [0, 255], actual value: 300 (kept: count)"
+    ]
+    assert isinstance(errors[0], PartialRecordError)
 
 
 def test_truncated_episode_is_reported_and_yielded(tmp_path):
@@ -324,7 +330,8 @@ def test_reader_streams_one_episode_at_a_time(tmp_path):
 
 
 def test_query_every_is_checked():
-    with pytest.raises(ValueError, match=re.escape("query_every must be an integer >= 1, actual value: 0")):
+    message = "query_every must be an integer >= 1 or None, actual value: 0"
+    with pytest.raises(ValueError, match=re.escape(message)):
         list(iter_episodes([], query_every=0))
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections import Counter
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, Final, TextIO
@@ -17,10 +18,17 @@ from typing import Any, Final, TextIO
 from progress_monitor.config import MonitorConfig
 from progress_monitor.errors import ConfigError
 from progress_monitor.offline.calibrate import CalibrationGrid, CalibrationResult, calibrate
-from progress_monitor.offline.logs import Episode, LogFormatError, iter_episodes
-from progress_monitor.offline.metrics import MetricsAccumulator, markdown_table
+from progress_monitor.offline.logs import (
+    Episode,
+    LogFormatError,
+    PartialRecordError,
+    iter_episodes,
+    recorded_rewinds,
+)
+from progress_monitor.offline.metrics import markdown_table
 from progress_monitor.offline.progress import Progress
-from progress_monitor.offline.replay import EpisodeReplay, replay
+from progress_monitor.offline.replay import replay
+from progress_monitor.offline.report import ReplayReport, firing_lines
 
 __all__ = ["main"]
 
@@ -67,7 +75,11 @@ def _parser() -> argparse.ArgumentParser:
     common.add_argument("logs", nargs="+", help="log files, directories or glob patterns (either format)")
     common.add_argument("--labels", type=Path, help="JSON object: episode id -> success (true/false)")
     common.add_argument(
-        "--query-every", type=int, default=1, metavar="K", help="spr logs: keep every K-th prediction frame"
+        "--query-every",
+        type=int,
+        default=None,
+        metavar="K",
+        help="spr logs: frames logged per model query (default: inferred from the repeated frames)",
     )
     common.add_argument("--strict", action="store_true", help="stop at the first bad record (exit 1)")
     common.add_argument("--quiet", action="store_true", help="no progress or warnings on stderr")
@@ -141,31 +153,49 @@ class _Reader:
 
     def __init__(self, args: argparse.Namespace, label: str, stderr: TextIO) -> None:
         self.args, self.stderr = args, stderr
-        self.bad = 0
+        self.bad = self.partial = 0
+        self.rewound = 0  # episodes with a recorded rewind
+        self.chunking: Counter[tuple[int | None, str]] = Counter()  # spr: (frames per query, how)
         self.progress = Progress(label, stream=stderr, enabled=not args.quiet)
         self.labels = _labels(args.labels)
-        if args.query_every < 1:
+        if args.query_every is not None and args.query_every < 1:
             raise _UsageError(f"--query-every must be >= 1, actual value: {args.query_every}")
 
     def warn(self, err: LogFormatError) -> None:
         if self.args.strict:
             raise _InputError(str(err))
-        self.bad += 1
-        if not self.args.quiet and self.bad <= _MAX_WARNINGS:
-            self.stderr.write(f"warning: {err} (skipped)\n")
+        partial = isinstance(err, PartialRecordError)
+        self.partial += partial
+        self.bad += not partial
+        if not self.args.quiet and self.bad + self.partial <= _MAX_WARNINGS:
+            self.stderr.write(f"warning: {err}{'' if partial else ' (skipped)'}\n")
 
     def episodes(self) -> Iterator[Episode]:
         try:
-            yield from iter_episodes(
+            for episode in iter_episodes(
                 self.args.logs, on_error=self.warn, labels=self.labels, query_every=self.args.query_every
-            )
+            ):
+                if episode.format == "spr":
+                    how = str(episode.extra.get("frames_per_query_source"))
+                    self.chunking[(episode.extra.get("frames_per_query"), how)] += 1
+                    for note in episode.extra.get("notes", ()):
+                        self.warn(PartialRecordError(episode.source, 0, str(note)))
+                self.rewound += bool(recorded_rewinds(episode))
+                yield episode
         except FileNotFoundError as err:
             raise _UsageError(str(err)) from None
 
     def close(self) -> None:
         self.progress.close()
-        if self.bad and not self.args.quiet:
+        if self.args.quiet:
+            return
+        for (k, how), n in sorted(self.chunking.items(), key=lambda item: -item[1]):
+            what = "one query per run of identical frames" if k is None else f"{k} frame(s) per query"
+            self.stderr.write(f"spr logs: {what} ({how}) in {n} log(s)\n")
+        if self.bad:
             self.stderr.write(f"warning: {self.bad} bad record(s) skipped\n")
+        if self.partial:
+            self.stderr.write(f"warning: {self.partial} record(s) read in part\n")
 
 
 def _per_detector(configs: dict[str, MonitorConfig]) -> dict[str, MonitorConfig]:
@@ -180,16 +210,6 @@ def _per_detector(configs: dict[str, MonitorConfig]) -> dict[str, MonitorConfig]
     return out
 
 
-def _print_firings(result: EpisodeReplay, mode: str, out: TextIO) -> None:
-    for name, firings in result.firings.items():
-        for firing in firings if mode == "all" else firings[:1]:
-            step = "" if firing.env_step is None else f", env step {firing.env_step}"
-            out.write(
-                f"{result.episode_id} [{name}] fired at query {firing.query}{step}: "
-                f"{firing.detector}: {firing.reason}\n"
-            )
-
-
 def _replay(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     specs = args.config or ["preset:paper"]
     taken: set[str] = set()
@@ -197,40 +217,32 @@ def _replay(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     if args.per_detector:
         configs = {**configs, **_per_detector(configs)}
     reader = _Reader(args, "replay", err)
-    metrics = {name: MetricsAccumulator(name) for name in configs}
-    shown: list[EpisodeReplay] = []
-    episodes = 0
+    report = ReplayReport(configs, plot_episodes=args.plot_episodes if args.plot is not None else 0)
     for result in replay(reader.episodes(), configs):
-        episodes += 1
         reader.progress.update()
+        report.add(result)
         if args.firings != "none":
-            _print_firings(result, args.firings, out)
-        for name, acc in metrics.items():
-            first = result.first(name)
-            acc.add(
-                success=result.success,
-                first_detection=None if first is None else first.index,
-                queries=result.queries,
-            )
-        if args.plot is not None and len(shown) < args.plot_episodes:
-            shown.append(result)
+            out.writelines(line + "\n" for line in firing_lines(result, args.firings))
     reader.close()
-    if not episodes:
+    if not report.episodes:
         raise _InputError(f"no episode found in {' '.join(args.logs)}")
-    results = [acc.result() for acc in metrics.values()]
-    out.write("\n" + markdown_table(results) + "\n")
+    out.writelines(line + "\n" for line in report.missed_lines())
+    out.write("\n" + report.table() + "\n")
+    results = report.results()
     if args.json is not None:
-        report = {
+        data = {
             "configs": {n: c.model_dump(mode="json") for n, c in configs.items()},
             "metrics": [m.to_dict() for m in results],
+            "missed_failures": report.missed,
             "bad_records": reader.bad,
+            "partial_records": reader.partial,
         }
-        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        args.json.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
     if args.plot is not None:
         from progress_monitor.offline.plots import plot_timeline
 
         try:
-            plot_timeline(shown, args.plot)
+            plot_timeline(report.shown(), args.plot)
         except ImportError as error:
             raise _InputError(str(error)) from None
         out.write(f"timeline written to {args.plot}\n")
@@ -302,6 +314,12 @@ def _calibrate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     if reader.progress.count == 0:
         raise _InputError(f"no episode found in {' '.join(args.logs)}")
     _calibration_report(result, out)
+    if reader.rewound:
+        out.write(
+            f"\nnote: {reader.rewound} episode(s) have a rewind of the recorded run; a rescued success "
+            "counts here as a success the detector must not fire on. Calibrate on rollouts recorded "
+            "without the monitor acting (no monitor, or rewind.enabled=false).\n"
+        )
     if args.json is not None:
         args.json.write_text(json.dumps(result.to_dict(), indent=2) + "\n", encoding="utf-8")
     if result.config is None:

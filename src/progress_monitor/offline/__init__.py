@@ -21,11 +21,13 @@ from progress_monitor.offline.logs import (
     Episode,
     LogFormat,
     LogFormatError,
+    PartialRecordError,
     QueryRecord,
     detect_format,
     expand_sources,
     iter_episodes,
     spr_frame_plan,
+    spr_frame_reading,
 )
 from progress_monitor.offline.metrics import DetectionMetrics, MetricsAccumulator, markdown_table
 from progress_monitor.offline.progress import Progress
@@ -46,6 +48,7 @@ __all__ = [
     "LogFormat",
     "LogFormatError",
     "MetricsAccumulator",
+    "PartialRecordError",
     "Progress",
     "QueryRecord",
     "RolloutLogWriter",
@@ -61,4 +64,5 @@ __all__ = [
     "replay_episode",
     "split_of",
     "spr_frame_plan",
+    "spr_frame_reading",
 ]

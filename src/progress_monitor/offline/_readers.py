@@ -1,4 +1,5 @@
-"""Streaming readers of the two log formats (see :mod:`progress_monitor.offline.logs`)."""
+"""The streaming reader of our rollout logs (see :mod:`progress_monitor.offline.logs`); the SPR
+reader is in :mod:`progress_monitor.offline._spr_reader`."""
 
 from __future__ import annotations
 
@@ -9,17 +10,15 @@ from typing import Any
 
 from progress_monitor.errors import PlanError
 from progress_monitor.offline.logs import (
-    _SPR_REQUIRED,
     ROLLOUT_FORMAT,
     ROLLOUT_VERSION,
     Episode,
     LogFormatError,
     QueryRecord,
-    spr_frame_plan,
 )
 from progress_monitor.plan import Plan
 
-__all__ = ["read_rollout", "read_spr"]
+__all__ = ["read_rollout"]
 
 Fail = Callable[[LogFormatError], None]
 
@@ -168,101 +167,3 @@ def read_rollout(path: Path, fail: Fail) -> Iterator[Episode]:
 
 def _text(value: Any) -> str | None:
     return value if isinstance(value, str) else None
-
-
-def _spr_frames(path: Path, fail: Fail) -> tuple[Mapping[str, Any], Iterator[tuple[int, Any]]]:
-    with open(path, encoding="utf-8") as file:
-        head = file.read(1)
-        while head and head.isspace():
-            head = file.read(1)
-    if head == "{":
-        with open(path, encoding="utf-8") as file:
-            first = file.readline()
-        try:
-            json.loads(first)
-        except json.JSONDecodeError:
-            pass  # a pretty-printed object: read as a whole below
-        else:
-            try:
-                whole = json.loads(Path(path).read_text(encoding="utf-8"))
-            except json.JSONDecodeError:
-                return {}, iter(_json_lines(path, fail))  # JSON Lines of frames
-            if isinstance(whole, dict) and "frames" not in whole:
-                return {}, iter([(1, whole)])
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        fail(LogFormatError(path, err.lineno, f"not valid JSON at column {err.colno}: {err.msg}"))
-        return {}, iter(())
-    if isinstance(data, dict):
-        frames = data.get("frames")
-        if not isinstance(frames, list):
-            fail(LogFormatError(path, 0, "an SPR log object must hold a 'frames' list"))
-            return {}, iter(())
-        meta = {k: v for k, v in data.items() if k != "frames"}
-        return meta, iter((0, f) for f in frames)
-    if not isinstance(data, list):
-        fail(
-            LogFormatError(
-                path, 0, f"an SPR log must be a list of frames, actual type: {type(data).__name__}"
-            )
-        )
-        return {}, iter(())
-    return {}, iter((0, f) for f in data)
-
-
-def read_spr(path: Path, fail: Fail, query_every: int) -> Iterator[Episode]:
-    """The episode of one public SPR per-frame log (one file, one episode)."""
-    meta, frames = _spr_frames(path, fail)
-    queries: list[QueryRecord] = []
-    predictions = 0
-    seen_done = False
-    any_done_field = False
-    last_step = -1
-    frame_count = 0
-    task = _text(meta.get("task")) or _text(meta.get("instruction"))
-    for index, (lineno, frame) in enumerate(frames):
-        where = f"frame {index}"
-        if not isinstance(frame, dict):
-            fail(LogFormatError(path, lineno, f"{where} must be a JSON object, actual value: {frame!r:.60}"))
-            continue
-        problem = _missing(frame, _SPR_REQUIRED)
-        if problem is not None:
-            fail(LogFormatError(path, lineno, f"{where}: {problem}"))
-            continue
-        frame_count += 1
-        timestep = frame["timestep"]
-        if isinstance(timestep, int) and not isinstance(timestep, bool):
-            last_step = max(last_step, timestep)
-        if "done" in frame:
-            any_done_field = True
-            seen_done = seen_done or bool(frame["done"])
-        task = task or _text(frame.get("task")) or _text(frame.get("instruction"))
-        if frame["subtask_count"] is None and frame["trajectory"] is None:
-            continue  # no prediction on this frame
-        predictions += 1
-        if (predictions - 1) % query_every:
-            continue
-        plan: Plan | None
-        try:
-            plan = spr_frame_plan(frame)
-        except PlanError as err:
-            fail(LogFormatError(path, lineno, f"{where}: bad prediction: {err}"))
-            plan = None
-        step = timestep if isinstance(timestep, int) and not isinstance(timestep, bool) else None
-        queries.append(
-            QueryRecord(len(queries), step, None, None, plan, None, bool(frame.get("reset_mode")), lineno)
-        )
-    success = meta.get("success")
-    if success is None and any_done_field:
-        success = seen_done
-    yield Episode(
-        path.with_suffix("").as_posix(),
-        str(path),
-        "spr",
-        task,
-        None if success is None else bool(success),
-        last_step + 1 if last_step >= 0 else (frame_count or None),
-        tuple(queries),
-        {k: v for k, v in meta.items() if k not in ("task", "instruction", "success")},
-    )

@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import glob
 import json
+import math
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final, Literal
 
 from progress_monitor.errors import PlanError, ProgressMonitorError
-from progress_monitor.plan import Plan, Subtask
+from progress_monitor.plan import Plan, Subtask, description_problem
 
 __all__ = [
     "ROLLOUT_FORMAT",
@@ -33,11 +34,14 @@ __all__ = [
     "Episode",
     "LogFormat",
     "LogFormatError",
+    "PartialRecordError",
     "QueryRecord",
     "detect_format",
     "expand_sources",
     "iter_episodes",
+    "recorded_rewinds",
     "spr_frame_plan",
+    "spr_frame_reading",
 ]
 
 ROLLOUT_FORMAT: Final = "progress-monitor/rollout"
@@ -84,7 +88,11 @@ class LogFormatError(ProgressMonitorError, ValueError):
         super().__init__(f"{where}: {detail}")
 
     def __reduce__(self) -> tuple[object, ...]:
-        return (LogFormatError, (self.path, self.line, self.detail))
+        return (type(self), (self.path, self.line, self.detail))
+
+
+class PartialRecordError(LogFormatError):
+    """A record was read in part: some of its fields were kept (the message says which)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -195,7 +203,7 @@ def iter_episodes(
     *,
     on_error: ErrorHandler | None = None,
     labels: Mapping[str, bool] | None = None,
-    query_every: int = 1,
+    query_every: int | None = None,
 ) -> Iterator[Episode]:
     """Stream the episodes of every log in ``sources`` (see :func:`expand_sources`), one at a time.
 
@@ -204,16 +212,22 @@ def iter_episodes(
         on_error: called with each :class:`LogFormatError`; the bad record (or file) is skipped and
             reading goes on. ``None`` raises the first error instead.
         labels: episode id -> success, overriding what the logs say.
-        query_every: for spr logs, keep every ``query_every``-th frame that holds a prediction
-            (for logs that repeat the last prediction on every frame of an action chunk).
+        query_every: for spr logs, the frames logged per model query (the public code logs one
+            per executed action, repeating the query's prediction); ``None`` infers it per log
+            (see :mod:`progress_monitor.offline._spr_reader`) and records what was used in
+            ``Episode.extra["frames_per_query"]`` and ``["frames_per_query_source"]``.
 
     Raises:
         LogFormatError: a bad record, when ``on_error`` is ``None``.
         FileNotFoundError: a source names nothing.
     """
-    if isinstance(query_every, bool) or not isinstance(query_every, int) or query_every < 1:
-        raise ValueError(f"query_every must be an integer >= 1, actual value: {query_every!r}")
-    from progress_monitor.offline import _readers
+    if query_every is not None and (
+        isinstance(query_every, bool) or not isinstance(query_every, int) or query_every < 1
+    ):
+        raise ValueError(f"query_every must be an integer >= 1 or None, actual value: {query_every!r}")
+    from progress_monitor.offline import _readers, _spr_reader
+
+    spr_state = _spr_reader.SprReadState()
 
     def fail(err: LogFormatError) -> None:
         if on_error is None:
@@ -232,7 +246,7 @@ def iter_episodes(
         if kind == "rollout":
             episodes = _readers.read_rollout(path, fail)
         else:
-            episodes = _readers.read_spr(path, fail, query_every)
+            episodes = _spr_reader.read_spr(path, fail, query_every, spr_state)
         try:
             for episode in episodes:
                 label = None if labels is None else _label(labels, episode)
@@ -253,6 +267,28 @@ def iter_episodes(
             fail(LogFormatError(path, 0, f"cannot read the rest of the file: {err}"))
 
 
+def recorded_rewinds(episode: Episode) -> tuple[int, ...]:
+    """The positions of the queries at which the recorded run started a rewind.
+
+    A query whose recorded decision says ``rewind_started`` (this covers reverse replay, which
+    changes no instruction), or, without decisions, the query just before a run of queries
+    answered under the rewind instruction (``QueryRecord.rewinding``).
+
+    Example:
+        >>> qs = tuple(QueryRecord(i, None, None, None, None, None, r) for i, r in enumerate([0, 0, 1, 1, 0]))
+        >>> recorded_rewinds(Episode("e", "-", "spr", None, True, None, qs))
+        (1,)
+    """
+    queries = episode.queries
+    starts = []
+    for i, record in enumerate(queries):
+        started = bool(record.decision.get("rewind_started")) if record.decision else False
+        following = i + 1 < len(queries) and queries[i + 1].rewinding and not record.rewinding
+        if started or (following and not (queries[i + 1].decision or record.decision)):
+            starts.append(i)
+    return tuple(starts)
+
+
 def _label(labels: Mapping[str, bool], episode: Episode) -> bool | None:
     # An id, then the file path, then (spr, one episode a file) the file name without its suffix.
     keys = [episode.episode_id, episode.source]
@@ -265,28 +301,75 @@ def _label(labels: Mapping[str, bool], episode: Episode) -> bool | None:
 
 
 def _integral(value: Any) -> Any:
-    # JSON writers often turn integers into floats (82.0); keep those, leave the rest for Plan to reject.
-    if isinstance(value, float) and value.is_integer():
-        return int(value)
+    # JSON writers turn integers into floats (the public SPR code logs positions as [82.0, 146.0]):
+    # integral floats become ints, other floats are rounded; the rest is left for Plan to reject.
+    if isinstance(value, float) and math.isfinite(value):
+        return int(value) if value.is_integer() else round(value)
     return value
 
 
 def _points(value: Any, name: str) -> tuple[tuple[Any, ...], ...]:
     if not isinstance(value, list):
-        raise PlanError(f"{name} must be a list of [x, y] pairs, actual value: {value!r}")
+        raise PlanError(f"{name} must be a list of [x, y] pairs, actual value: {value!r:.80}")
     out = []
     for p in value:
         if not isinstance(p, list):
-            raise PlanError(f"{name} must be a list of [x, y] pairs, actual value: {value!r}")
+            raise PlanError(f"{name} must be a list of [x, y] pairs, actual value: {value!r:.80}")
         out.append(tuple(_integral(v) for v in p))
     return tuple(out)
 
 
+def _subtasks(value: Any) -> tuple[Subtask, ...]:
+    """``subtask_points`` as the public code writes it (``{"index", "position", "description"}``
+    dicts, from ``annotate_frame``) or as bare ``[x, y]`` pairs."""
+    if isinstance(value, list) and value and all(isinstance(p, Mapping) for p in value):
+        points = _points([p.get("position") for p in value], "subtask_points[].position")
+        descriptions = [p.get("description") for p in value]
+        texts = [" ".join(d.split()) if isinstance(d, str) else None for d in descriptions]
+        if any(t is None or description_problem(t) is not None for t in texts):
+            texts = [None] * len(texts)  # descriptions are never read by a detector: keep the points
+        return tuple(Subtask(t, pt) for t, pt in zip(texts, points, strict=True))  # type: ignore[arg-type]
+    return tuple(Subtask(None, pt) for pt in _points(value, "subtask_points"))  # type: ignore[arg-type]
+
+
+def spr_frame_reading(frame: Mapping[str, Any]) -> Plan:
+    """The plan an SPR frame records, each field read on its own: a field that cannot be read is
+    ``None`` and its problem is in :attr:`Plan.problems` (as the public loop, which keeps the count
+    whatever the other fields hold).
+
+    Example:
+        >>> frame = {"subtask_count": 1, "trajectory": [[300, 5]],
+        ...          "subtask_points": [{"index": 1, "position": [10.0, 20.0], "description": "pick"}]}
+        >>> plan = spr_frame_reading(frame)
+        >>> plan.count, plan.subtasks[0], plan.trajectory, plan.problems
+        (1, Subtask(description='pick', point=Point(x=10, y=20)), None, \
+('trajectory: trajectory[0].x must be in [0, 255], actual value: 300',))
+    """
+    fields: dict[str, Any] = {}
+    problems: list[str] = []
+    readers: tuple[tuple[str, str, Callable[[Any], Any]], ...] = (
+        ("count", "subtask_count", _integral),
+        ("subtasks", "subtask_points", _subtasks),
+        ("trajectory", "trajectory", lambda v: _points(v, "trajectory")),
+    )
+    for name, key, read in readers:
+        value = frame.get(key)
+        if value is None:
+            continue
+        try:
+            fields[name] = getattr(Plan(**{name: read(value)}), name)
+        except (PlanError, TypeError) as err:
+            problems.append(f"{key}: {err}")
+    return Plan(**fields, problems=tuple(problems))
+
+
 def spr_frame_plan(frame: Mapping[str, Any]) -> Plan:
-    """The plan an SPR frame records: count, points-only subtasks and trajectory.
+    """The plan an SPR frame records: count, subtasks (points, descriptions where the log has
+    them) and trajectory.
 
     Raises:
-        PlanError: a value is out of range or malformed.
+        PlanError: a value is out of range or malformed (see :func:`spr_frame_reading` to keep
+            the fields that can be read).
 
     Example:
         >>> frame = {"subtask_count": 1, "subtask_points": [[10, 20]], "trajectory": [[5.0, 5]]}
@@ -294,13 +377,7 @@ def spr_frame_plan(frame: Mapping[str, Any]) -> Plan:
         >>> plan.count, plan.next_point, plan.trajectory
         (1, Point(x=10, y=20), (Point(x=5, y=5),))
     """
-    points = frame.get("subtask_points")
-    trajectory = frame.get("trajectory")
-    subtasks = None
-    if points is not None:
-        subtasks = tuple(Subtask(None, p) for p in _points(points, "subtask_points"))  # type: ignore[arg-type]
-    return Plan(
-        count=_integral(frame.get("subtask_count")),
-        subtasks=subtasks,
-        trajectory=None if trajectory is None else _points(trajectory, "trajectory"),  # type: ignore[arg-type]
-    )
+    plan = spr_frame_reading(frame)
+    if plan.problems:
+        raise PlanError(plan.problems[0])
+    return plan

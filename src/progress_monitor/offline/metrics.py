@@ -2,6 +2,10 @@
 
 An episode is *flagged* when the detector configuration fired at least once in it. A flagged
 failure is a true positive, a flagged success a false alarm. Only the first firing counts.
+A *rescued* episode succeeded after a rewind of the recorded run: a firing there may be the very
+alarm that saved it, so it is counted apart (``flagged_rescued``), never as a false alarm, and
+rescued episodes are left out of the false-alarm rate. To measure false alarms, replay rollouts
+recorded without the monitor acting.
 Time to detection is measured in model queries: ``queries_to_detection`` is the number of queries
 read up to and including the one that fired (first query = 1); ``queries_before_end`` is how many
 queries of the failed episode came after it (how early the warning was).
@@ -37,6 +41,8 @@ class DetectionMetrics:
         mean_queries_to_detection: mean over flagged failures (``None`` if none).
         mean_queries_before_end: mean over flagged failures (``None`` if none).
         max_queries_to_detection: the slowest detection of a failure (``None`` if none).
+        rescued: successes that followed a recorded rewind (included in ``successes``).
+        flagged_rescued: rescued episodes in which it fired (not false alarms).
     """
 
     config: str
@@ -52,6 +58,8 @@ class DetectionMetrics:
     mean_queries_to_detection: float | None
     mean_queries_before_end: float | None
     max_queries_to_detection: int | None
+    rescued: int = 0
+    flagged_rescued: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
@@ -79,14 +87,18 @@ class MetricsAccumulator:
         self._tp = self._fp = self._flagged_unlabelled = 0
         self._ttd_sum = self._lead_sum = 0
         self._ttd_max: int | None = None
+        self._rescued = self._flagged_rescued = 0
 
-    def add(self, *, success: bool | None, first_detection: int | None, queries: int) -> None:
+    def add(
+        self, *, success: bool | None, first_detection: int | None, queries: int, rescued: bool = False
+    ) -> None:
         """Count one episode.
 
         Args:
             success: the episode's label (``None``: unlabelled).
             first_detection: 0-based index of the first query at which it fired, or ``None``.
             queries: number of queries in the episode.
+            rescued: a success that followed a recorded rewind (ignored for failures).
         """
         if first_detection is not None and not 0 <= first_detection < max(queries, 1):
             raise ValueError(
@@ -98,7 +110,11 @@ class MetricsAccumulator:
             self._flagged_unlabelled += flagged
         elif success:
             self._successes += 1
-            self._fp += flagged
+            if rescued:
+                self._rescued += 1
+                self._flagged_rescued += flagged
+            else:
+                self._fp += flagged
         else:
             self._failures += 1
             if first_detection is not None:
@@ -121,10 +137,12 @@ class MetricsAccumulator:
             flagged_unlabelled=self._flagged_unlabelled,
             precision=_ratio(tp, tp + fp),
             recall=_ratio(tp, self._failures),
-            false_alarm_rate=_ratio(fp, self._successes),
+            false_alarm_rate=_ratio(fp, self._successes - self._rescued),
             mean_queries_to_detection=_ratio(self._ttd_sum, tp),
             mean_queries_before_end=_ratio(self._lead_sum, tp),
             max_queries_to_detection=self._ttd_max,
+            rescued=self._rescued,
+            flagged_rescued=self._flagged_rescued,
         )
 
 
@@ -139,20 +157,23 @@ def _cell(value: float | int | None, digits: int = 3) -> str:
 def markdown_table(metrics: list[DetectionMetrics]) -> str:
     """``metrics`` as a GitHub-flavoured markdown table, one row per configuration.
 
+    ``false alarms`` is the rate over successes without a recorded rewind; ``rescued (flagged)``
+    counts the successes that followed a recorded rewind, and those it fired on.
+
     Example:
         >>> acc = MetricsAccumulator("paper"); acc.add(success=True, first_detection=0, queries=3)
         >>> print(markdown_table([acc.result()]).splitlines()[2])
-        | paper | 1 | 1 | 0 | 0.000 | - | 1.000 | - | - |
+        | paper | 1 | 1 | 0 | 0.000 | - | 1.000 | - | - | 0 (0) |
     """
     head = (
         "| config | episodes | successes | failures | precision | recall | false alarms "
-        "| queries to detection | queries before end |"
+        "| queries to detection | queries before end | rescued (flagged) |"
     )
-    rows = [head, "|" + "---|" * 9]
+    rows = [head, "|" + "---|" * 10]
     for m in metrics:
         rows.append(
             f"| {m.config} | {m.episodes} | {m.successes} | {m.failures} | {_cell(m.precision)} "
             f"| {_cell(m.recall)} | {_cell(m.false_alarm_rate)} | {_cell(m.mean_queries_to_detection, 1)} "
-            f"| {_cell(m.mean_queries_before_end, 1)} |"
+            f"| {_cell(m.mean_queries_before_end, 1)} | {m.rescued} ({m.flagged_rescued}) |"
         )
     return "\n".join(rows)

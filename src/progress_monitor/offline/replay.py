@@ -20,9 +20,9 @@ from progress_monitor.actions import ActionDecoder
 from progress_monitor.config import MonitorConfig
 from progress_monitor.detectors import Detector
 from progress_monitor.monitor import build_detector
-from progress_monitor.offline.logs import Episode, QueryRecord
+from progress_monitor.offline.logs import Episode, QueryRecord, recorded_rewinds
 from progress_monitor.parser import parse_for_monitor
-from progress_monitor.plan import Plan
+from progress_monitor.plan import Plan, Point
 
 __all__ = ["EpisodeReplay", "Firing", "replay", "replay_episode"]
 
@@ -60,6 +60,9 @@ class EpisodeReplay:
         queries: the number of recorded queries.
         counts: the remaining-subtask count read at each query (``None`` where absent or skipped).
         firings: configuration name -> its firings, in order.
+        rewinding: per query, whether it was answered under a rewind in the recorded run.
+        rewinds: the positions of the queries at which a recorded rewind (or reverse replay) started.
+        trajectories: the planned trajectory read at each query (``None`` where absent or skipped).
     """
 
     episode_id: str
@@ -69,11 +72,32 @@ class EpisodeReplay:
     queries: int
     counts: tuple[int | None, ...]
     firings: Mapping[str, tuple[Firing, ...]]
+    rewinding: tuple[bool, ...] = ()
+    rewinds: tuple[int, ...] = ()
+    trajectories: tuple[tuple[Point, ...] | None, ...] = ()
 
     def first(self, config: str) -> Firing | None:
         """The first firing of ``config``, or ``None`` if it never fired."""
         fired = self.firings[config]
         return fired[0] if fired else None
+
+    @property
+    def rescued(self) -> bool:
+        """The episode succeeded after a recorded rewind: a firing here is not a plain false alarm."""
+        return bool(self.success and self.rewinds)
+
+    def outcome(self, config: str) -> str:
+        """What ``config`` did here: ``"detected"`` (fired on a failure), ``"missed"`` (a failure it
+        never fired on), ``"false alarm"`` (fired on a success), ``"rescued"`` (fired on a success
+        that followed a recorded rewind), ``"quiet"`` (no firing on a success) or ``"unlabelled"``."""
+        fired = bool(self.firings[config])
+        if self.success is None:
+            return "unlabelled"
+        if not self.success:
+            return "detected" if fired else "missed"
+        if not fired:
+            return "quiet"
+        return "rescued" if self.rescued else "false alarm"
 
 
 def read_plan(
@@ -149,19 +173,19 @@ def replay_episode(
                     break
                 detector.reset()
         firings[name] = tuple(fired)
-    lenient = plans[next(iter(plans))] if plans else []
-    counts = tuple(
-        None if record.rewinding or plan is None else plan.count
-        for record, plan in zip(episode.queries, lenient, strict=True)
-    )
+    read = plans[next(iter(plans))] if plans else []
+    shown = [None if record.rewinding else plan for record, plan in zip(episode.queries, read, strict=True)]
     return EpisodeReplay(
         episode.episode_id,
         episode.source,
         episode.task,
         episode.success,
         len(episode.queries),
-        counts,
+        tuple(None if plan is None else plan.count for plan in shown),
         firings,
+        tuple(record.rewinding for record in episode.queries),
+        recorded_rewinds(episode),
+        tuple(None if plan is None else plan.trajectory for plan in shown),
     )
 
 
