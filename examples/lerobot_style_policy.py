@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from progress_monitor import Decision, MonitoredLeRobotPolicy, Plan, Point, format_plan
+from progress_monitor import MonitoredLeRobotPolicy, Plan, Point, QueryInfo, format_plan
 
 TASK = "open the top drawer"
 
@@ -45,13 +45,15 @@ class FakeLeRobotPolicy:
         raise NotImplementedError("the wrapper keeps its own queue and never calls this")
 
 
-def report(answer: object, decision: Decision) -> None:
-    """Called after every model query (the dropped ones too)."""
+def report(info: QueryInfo) -> None:
+    """Called after every model query (the dropped ones too), as in every adapter."""
+    decision = info.decision
+    where = f"episode {info.episode_id} query {info.query:2d} (env step {info.env_step:2d})"
     if decision.anomaly is not None:
-        print(f"query {decision.step:2d}: {decision.anomaly.detector} fired: {decision.anomaly.reason}")
-        print(f"query {decision.step:2d}: queue flushed; next task: {decision.instruction!r}")
+        print(f"{where}: {decision.anomaly.detector} fired: {decision.anomaly.reason}")
+        print(f"{where}: queue flushed; next task: {decision.instruction!r}")
     if decision.rewind_ended:
-        print(f"query {decision.step:2d}: rewind over, the task is {decision.instruction!r} again")
+        print(f"{where}: rewind over, the task is {decision.instruction!r} again")
 
 
 def main() -> None:

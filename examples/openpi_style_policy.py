@@ -4,7 +4,8 @@ A fake SPR model answers in text. At query 5 the "object slips": the model plans
 subtasks again. ``MonitoredPolicy`` (as the action-chunk broker, 4 actions per chunk) catches the
 regression, drops the chunk the lost policy just planned, queries again at once under
 ``return to initial position`` for 3 queries, then gives the task back. Every query is logged with
-``RolloutLogWriter`` so the run can be replayed offline.
+``RolloutLogWriter.log_query`` (the adapters' ``on_query`` callback) so the run can be replayed
+offline.
 
 Run it:  python examples/openpi_style_policy.py
 """
@@ -18,6 +19,7 @@ from progress_monitor import (
     MonitoredPolicy,
     Plan,
     Point,
+    QueryInfo,
     RolloutLogWriter,
     Subtask,
     format_plan,
@@ -53,24 +55,19 @@ class FakeSprPolicy:
 def main() -> None:
     log_path = Path(tempfile.mkdtemp()) / "openpi_rollouts.jsonl"
     with RolloutLogWriter(log_path, meta={"example": "openpi"}) as log:
-        clock = {"env_step": 0}
 
-        def record(result: dict) -> None:  # called for every model query, dropped chunks included
-            decision = result["progress_monitor"]
-            env_step = clock["env_step"]
-            log.write_query(
-                "ep0", TASK, query=decision.step, env_step=env_step, answer=result["text"], decision=decision
-            )
+        def record(info: QueryInfo) -> None:  # called for every model query, dropped chunks included
+            log.log_query(info)  # episode id, query index, env step, the text and the monitor's plan
+            decision, step = info.decision, info.env_step
             if decision.anomaly is not None:
-                print(f"env step {env_step:2d}: {decision.anomaly.detector} fired: {decision.anomaly.reason}")
-                print(f"env step {env_step:2d}: chunk dropped, querying again with {decision.instruction!r}")
+                print(f"env step {step:2d}: {decision.anomaly.detector} fired: {decision.anomaly.reason}")
+                print(f"env step {step:2d}: chunk dropped, querying again with {decision.instruction!r}")
             if decision.rewind_ended:
-                print(f"env step {env_step:2d}: rewind over, back to {decision.instruction!r}")
+                print(f"env step {step:2d}: rewind over, back to {decision.instruction!r}")
 
         policy = MonitoredPolicy(FakeSprPolicy(), action_horizon=4, on_query=record)
-        policy.reset(TASK)
-        for env_step in range(48):
-            clock["env_step"] = env_step
+        policy.reset(TASK, episode_id="ep0")
+        for _ in range(48):
             action = policy.infer({"prompt": TASK, "observation/image": None})["actions"]
             _ = action  # one 7-DoF action per call: step your environment with it here
         log.end_episode("ep0", success=True, length=48)

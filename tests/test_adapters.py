@@ -257,7 +257,7 @@ def test_lerobot_answer_function_and_tensor_like_chunks():
         (
             {"task": ["a", "b"]},
             ValueError,
-            "MonitoredLeRobotPolicy monitors one episode: batch['task'] must hold one task, actual length: 2",
+            "the action chunk holds 1 environments but batch['task'] names 2: give one task per environment",
         ),
         (
             {},
@@ -315,6 +315,7 @@ class TestGymWrapper:
             "instruction": TASK,
             "rewinding": False,
             "drop_queued_actions": False,
+            "rewind_started": False,
             "decision": None,
         }
         for count in (1, 2, 2):
@@ -325,6 +326,7 @@ class TestGymWrapper:
         assert (
             report["drop_queued_actions"] and report["decision"]["anomaly"]["detector"] == "count_regression"
         )
+        assert report["rewind_started"]
         _, _, _, _, info = env.step(1)
         assert not info["progress_monitor"]["drop_queued_actions"]  # only on the first step after
         assert info["progress_monitor"]["decision"]["step"] == 2
@@ -346,21 +348,39 @@ class TestGymWrapper:
 def test_on_query_sees_every_query_including_the_dropped_chunk():
     seen = []
     policy = FakeOpenPi([1, 2, 2, 9, 9, 9, 1])
-    monitored = MonitoredPolicy(policy, action_horizon=2, on_query=lambda result: seen.append(result))
+    monitored = MonitoredPolicy(policy, action_horizon=2, on_query=seen.append)
     monitored.reset(TASK)
     for _ in range(6):
         monitored.infer({"prompt": TASK})
-    decisions = [r["progress_monitor"] for r in seen]
+    decisions = [info.decision for info in seen]
     assert [d.step for d in decisions] == [0, 1, 2, 3] and decisions[2].rewind_started
-    assert monitored.queries == 4 and seen[2]["text"] == answer(2)
+    assert monitored.queries == 4 and seen[2].result["text"] == answer(2) and seen[2].answer == answer(2)
+    assert [(i.episode_id, i.query, i.env_step) for i in seen] == [
+        ("0", 0, 0),
+        ("0", 1, 2),
+        ("0", 2, 4),
+        ("0", 3, 4),
+    ]
+    assert [(i.planned, i.dropped) for i in seen] == [(2, 0), (2, 0), (0, 2), (2, 0)]
 
 
 def test_lerobot_on_query():
     seen = []
-    monitored = MonitoredLeRobotPolicy(FakeLeRobot([1, 2, 2]), on_query=lambda a, d: seen.append((a, d.step)))
+    monitored = MonitoredLeRobotPolicy(FakeLeRobot([1, 2, 2]), on_query=seen.append)
     for _ in range(6):
         monitored.select_action({"task": [TASK]})
-    assert seen == [(answer(1), 0), (answer(2), 1), (answer(2), 2), (answer(2), 3)]
+    assert [(i.answer, i.decision.step) for i in seen] == [
+        (answer(1), 0),
+        (answer(2), 1),
+        (answer(2), 2),
+        (answer(2), 3),
+    ]
+    assert [(i.episode_id, i.query, i.env_step, i.env) for i in seen] == [
+        ("0", 0, 0, 0),
+        ("0", 1, 2, 0),
+        ("0", 2, 4, 0),
+        ("0", 3, 4, 0),
+    ]
 
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -392,7 +412,7 @@ def test_recovery_actions_are_not_recorded_as_executed():
     monitored.reset(TASK)
     for _ in range(8):
         monitored.infer({"prompt": TASK})
-    first = seen[2]["progress_monitor"]
+    first = seen[2].decision
     assert first.rewind_started
     # the 4 actions executed before the firing query (queries 1 and 2), reversed: x = 2, 2, 1, 1
     assert [a[0] for a in first.recovery_actions] == [-2.0, -2.0, -1.0, -1.0]

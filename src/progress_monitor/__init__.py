@@ -15,6 +15,7 @@ The core is pure Python (pydantic for configs); it never imports torch, a simula
 
 from progress_monitor.actions import ActionDecoder
 from progress_monitor.adapters import MonitoredLeRobotPolicy, MonitoredPolicy
+from progress_monitor.broker import ChunkBroker, QueryInfo
 from progress_monitor.config import (
     CountRegressionConfig,
     MonitorConfig,
@@ -64,6 +65,7 @@ __all__ = [
     "Anomaly",
     "AnyOf",
     "CalibrationGrid",
+    "ChunkBroker",
     "ConfigError",
     "CountRegression",
     "CountRegressionConfig",
@@ -80,6 +82,7 @@ __all__ = [
     "Point",
     "ProgressMonitor",
     "ProgressMonitorError",
+    "QueryInfo",
     "Reading",
     "ReverseReplay",
     "RewindConfig",

@@ -138,6 +138,7 @@ def parse_for_monitor(
     and are reported in the problem string only. With ``strict=False`` every other field is read
     on its own, as the public SPR code does (a trajectory x of 256 leaves the count readable);
     with ``strict=True`` a flaw in any other field makes the whole answer unreadable (``None``).
+    An answer from which no field but the actions could be read is ``None`` either way.
 
     Example:
         >>> text = "The number of subtasks is 2. The trajectory of the end effector is [[256, 0]]."
@@ -151,6 +152,8 @@ def parse_for_monitor(
     problem = "; ".join(str(err) for err in errors) or None
     if strict and any(err.field != "actions" for err in errors):
         return None, problem
+    if not any(value is not None for field, value in values.items() if field != "actions"):
+        return None, problem or "the answer holds none of count, subtasks, trajectory or depth"
     try:
         return Plan(**values, problems=tuple(str(err) for err in errors)), problem  # type: ignore[arg-type]
     except PlanError as err:  # unreachable when the readers check what Plan checks

@@ -47,8 +47,9 @@ def test_policy_returns_text_plan_and_unnormalised_actions(trained: Path, sample
 def test_policy_fits_the_harness_runner_split(trained: Path, samples: list[Sample]) -> None:
     runner = pytest.importorskip("spr_reference.sim.runner")
     out = SPRPolicy.from_checkpoint(trained, threads=1)(samples[1].image, "return to initial position")
-    answer, chunk = runner._split(out)
+    answer, chunk, text = runner._split(out)
     assert chunk.shape == (TINY.answer.chunk, 7) and answer is out.plan
+    assert text == out.text  # the runner logs the model's own text
 
 
 def test_observation_without_image_is_refused(trained: Path) -> None:

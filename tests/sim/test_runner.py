@@ -21,6 +21,10 @@ class FakeDecision:
     anomaly: str | None
     drop_queued_actions: bool
 
+    @property
+    def rewind_started(self) -> bool:
+        return self.anomaly is not None
+
 
 class FakeMonitor:
     """Fires an anomaly at query ``fire_at`` and rewinds for ``length`` queries."""
@@ -32,9 +36,11 @@ class FakeMonitor:
     def reset(self, instruction: str) -> None:
         self.instruction, self.index, self.left = instruction, 0, 0
         self.answers.clear()
+        self.executed: list[object] = []
 
-    def step(self, answer: object) -> FakeDecision:
+    def step(self, answer: object, *, executed_actions: object = None) -> FakeDecision:
         self.answers.append(answer)
+        self.executed.append(executed_actions)
         i, self.index = self.index, self.index + 1
         if i == self.fire_at:
             self.left = self.length
@@ -97,3 +103,91 @@ def test_runner_rejects_malformed_chunks(lift_env: SimEnv) -> None:
         run_episode(lift_env, lambda o, i: ("x", np.zeros((2, 6))), max_steps=5)
     with pytest.raises(ValueError, match="max_steps must be >= 0, actual value: -1"):
         run_episode(lift_env, lambda o, i: ("x", np.zeros((1, 7))), max_steps=-1)
+
+
+# --- issue 14: the core's ChunkBroker in the runner ---------------------------------------------
+
+
+@dataclass(frozen=True)
+class Output:
+    """What a model policy returns: the answer the monitor reads, the model's own text, a chunk."""
+
+    answer: object
+    actions: np.ndarray
+    text: str
+
+
+def rising_policy(counts: list[int], chunk: int = 6):
+    calls: list[str] = []
+
+    def policy(obs: Observation, instruction: str) -> Output:
+        from progress_monitor import Plan
+
+        calls.append(instruction)
+        n = len(calls)
+        actions = np.zeros((chunk, 7))
+        actions[:, 0] = 0.01 * n
+        actions[:, 1] = np.arange(chunk) * 0.001
+        count = counts[min(n, len(counts)) - 1]
+        return Output(Plan(count=count), actions, f"model text {n}: <ACT_1> ...")
+
+    return policy, calls
+
+
+def test_the_monitor_sees_the_actions_executed_since_the_last_query(lift_env: SimEnv) -> None:
+    monitor = FakeMonitor(fire_at=3, length=2)
+    policy, _ = rising_policy([1] * 20)
+    seen: list = []
+    result = run_episode(
+        lift_env, policy, monitor, init_state=0, render=False, max_steps=30, execute=2, on_query=seen.append
+    )
+    assert [(i.query, i.env_step) for i in seen[:5]] == [(0, 0), (1, 2), (2, 4), (3, 6), (4, 6)]
+    executed = monitor.executed
+    assert executed[0] == []  # nothing executed before the first query
+    assert [len(e) for e in executed[1:4]] == [
+        2,
+        2,
+        2,
+    ]  # 2 of each 6-action chunk (before: the answer's chunk)
+    assert len(executed[4]) == 0  # query 3 fired: its chunk was dropped and query 4 came at once
+    assert result.rewinds == 1 and result.queries[3].dropped == 2
+
+
+def test_reverse_replay_is_a_rewind_and_undoes_what_was_executed(lift_env: SimEnv) -> None:
+    from progress_monitor import MonitorConfig, ProgressMonitor
+
+    config = MonitorConfig(rewind={"mode": "reverse_replay", "replay_horizon": 100})
+    policy, _ = rising_policy([1, 2, 2, 2, 2, 2, 2, 2])
+    result = run_episode(
+        lift_env, policy, ProgressMonitor(config), init_state=0, render=False, max_steps=20, execute=2
+    )
+    fired = next(q for q in result.queries if q.decision.rewind_started)
+    assert result.rewinds == sum(q.decision.rewind_started for q in result.queries) >= 1  # before: 0
+    # queries 0 and 1 executed 2 actions each: 4 recovery actions (before: the 12 planned)
+    assert len(fired.decision.recovery_actions) == 4 and fired.executed == 4
+
+
+def test_records_and_logs_keep_the_monitors_reading_and_the_models_text(lift_env: SimEnv, tmp_path) -> None:
+    from progress_monitor import ProgressMonitor, iter_episodes
+    from spr_reference.eval.episode import write_episode_log
+
+    policy, _ = rising_policy([2, 2, 1])
+    result = run_episode(
+        lift_env,
+        policy,
+        ProgressMonitor.from_preset("paper"),
+        init_state=0,
+        render=False,
+        max_steps=12,
+        execute=4,
+    )
+    assert [q.text for q in result.queries] == [
+        "model text 1: <ACT_1> ...",
+        "model text 2: <ACT_1> ...",
+        "model text 3: <ACT_1> ...",
+    ]
+    assert all(q.plan is q.decision.plan for q in result.queries)
+    path = write_episode_log(tmp_path / "log.jsonl", "ep", "lift", result)
+    (episode,) = iter_episodes([path])
+    assert [q.answer for q in episode.queries] == [q.text for q in result.queries]
+    assert [q.plan for q in episode.queries] == [q.plan for q in result.queries]

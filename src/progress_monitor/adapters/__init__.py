@@ -3,8 +3,12 @@
 - :class:`MonitoredPolicy`: openpi-style policies (``infer(obs) -> dict``) and plain callables.
 - :class:`MonitoredLeRobotPolicy`: LeRobot-style policies (``select_action``,
   ``predict_action_chunk``, ``reset``), without importing lerobot.
-- ``ProgressMonitorWrapper``: a gymnasium wrapper reporting the decision in ``info``; loaded
-  lazily, it needs the ``gym`` extra (``pip install -e ".[gym]"`` from a clone).
+- ``ProgressMonitorWrapper`` / ``ProgressMonitorVectorWrapper``: gymnasium wrappers (one env, a
+  vector env) reporting the decision in ``info``; loaded lazily, they need the ``gym`` extra
+  (``pip install -e ".[gym]"`` from a clone).
+
+All of them broker chunks with :class:`~progress_monitor.broker.ChunkBroker` and call ``on_query``
+with a :class:`~progress_monitor.broker.QueryInfo` (episode id, query index, env step...).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ __all__ = [
     "AnswerReader",
     "MonitoredLeRobotPolicy",
     "MonitoredPolicy",
+    "ProgressMonitorVectorWrapper",
     "ProgressMonitorWrapper",
     "read_answer",
 ]
@@ -28,4 +33,8 @@ def __getattr__(name: str) -> Any:
         from progress_monitor.adapters.gym_wrapper import ProgressMonitorWrapper
 
         return ProgressMonitorWrapper
+    if name == "ProgressMonitorVectorWrapper":
+        from progress_monitor.adapters.gym_vector import ProgressMonitorVectorWrapper
+
+        return ProgressMonitorVectorWrapper
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

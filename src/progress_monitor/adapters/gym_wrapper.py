@@ -1,4 +1,4 @@
-"""``ProgressMonitorWrapper``: a gymnasium wrapper that puts the monitor's decision in ``info``.
+"""Gymnasium wrappers that put the monitor's decision in ``info``: one env, or a vector env.
 
 Needs gymnasium (the ``gym`` extra: ``pip install -e ".[gym]"`` from a clone); importing this module
 without it raises an ``ImportError`` that says so.
@@ -6,7 +6,7 @@ without it raises an ``ImportError`` that says so.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, SupportsFloat
 
 from progress_monitor._extras import install_hint
@@ -16,11 +16,41 @@ try:
 except ImportError:
     raise ImportError(f"ProgressMonitorWrapper needs gymnasium: {install_hint('gym')}") from None
 
+from progress_monitor.broker import ChunkBroker, QueryInfo
 from progress_monitor.errors import StateError
 from progress_monitor.monitor import Decision, ProgressMonitor
 from progress_monitor.plan import Plan
 
-__all__ = ["ProgressMonitorWrapper"]
+__all__ = ["ProgressMonitorWrapper", "report"]
+
+Answer = str | Plan | None
+
+
+def report(broker: ChunkBroker, fresh: bool) -> dict[str, Any]:
+    """What the wrappers put in ``info[info_key]`` for one environment."""
+    decision = broker.decision
+    return {
+        "instruction": broker.instruction,
+        "rewinding": bool(decision is not None and decision.rewinding),
+        "drop_queued_actions": bool(fresh and decision is not None and decision.drop_queued_actions),
+        "rewind_started": bool(fresh and decision is not None and decision.rewind_started),
+        "decision": None if decision is None else decision.to_event(),
+    }
+
+
+def instruction_from(
+    env_instruction: Any, options: Mapping[str, Any] | None, info: Mapping[str, Any], owner: str
+) -> Any:
+    """The task instruction(s) at reset: ``options["instruction"]``, the wrapper's, or ``info``'s."""
+    found = (options or {}).get("instruction", env_instruction)
+    if found is None:
+        found = info.get("instruction")
+    if found is None:
+        raise StateError(
+            f"{owner} needs the task instruction: pass instruction=..., "
+            "reset(options={'instruction': ...}) or return info['instruction'] from the environment"
+        )
+    return found
 
 
 class ProgressMonitorWrapper(gymnasium.Wrapper[Any, Any, Any, Any]):
@@ -30,11 +60,13 @@ class ProgressMonitorWrapper(gymnasium.Wrapper[Any, Any, Any, Any]):
     per model query, or step with ``{"action": action, "answer": answer}`` (the answer is observed,
     then ``action`` is stepped). After every ``reset`` and ``step``, ``info[info_key]`` holds::
 
-        {"instruction": ..., "rewinding": ..., "drop_queued_actions": ..., "decision": {...} | None}
+        {"instruction": ..., "rewinding": ..., "drop_queued_actions": ..., "rewind_started": ...,
+         "decision": {...} | None}
 
-    ``instruction`` is what the model must be given at its next query; ``drop_queued_actions`` is
-    true on the first step after a decision that changed the instruction; ``decision`` is the latest
-    :meth:`Decision.to_event`.
+    ``instruction`` is what the model must be given at its next query; ``drop_queued_actions`` and
+    ``rewind_started`` are true on the first step after the decision that said so; ``decision`` is
+    the latest :meth:`Decision.to_event`. For a vector environment use
+    :class:`~progress_monitor.adapters.gym_vector.ProgressMonitorVectorWrapper`.
 
     Args:
         env: the environment.
@@ -42,6 +74,8 @@ class ProgressMonitorWrapper(gymnasium.Wrapper[Any, Any, Any, Any]):
         instruction: the task instruction (else ``options["instruction"]`` at reset, else
             ``info["instruction"]`` from the environment's reset).
         info_key: where the report goes in ``info``.
+        on_query: called with a :class:`~progress_monitor.broker.QueryInfo` at every observed
+            answer (episode id, query index, env step: steps since the reset).
 
     Example:
         >>> import gymnasium
@@ -61,39 +95,46 @@ class ProgressMonitorWrapper(gymnasium.Wrapper[Any, Any, Any, Any]):
         *,
         instruction: str | None = None,
         info_key: str = "progress_monitor",
+        on_query: Callable[[QueryInfo], None] | None = None,
     ) -> None:
         super().__init__(env)
         self.monitor = ProgressMonitor.from_preset("paper") if monitor is None else monitor
         self.instruction = instruction
         self.info_key = info_key
-        self.decision: Decision | None = None
+        self.broker = ChunkBroker(self.monitor, on_query=on_query)
         self._fresh = False
-        self._started = False
+        self._steps = 0
+
+    @property
+    def decision(self) -> Decision | None:
+        """The latest decision (``None`` before the first observed answer of an episode)."""
+        return self.broker.decision  # type: ignore[no-any-return]
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         """Reset the environment and start the monitor's episode."""
         obs, info = self.env.reset(seed=seed, options=options)
-        instruction = (options or {}).get("instruction", self.instruction) or info.get("instruction")
+        instruction = instruction_from(self.instruction, options, info, "ProgressMonitorWrapper")
         if not isinstance(instruction, str):
             raise StateError(
-                "ProgressMonitorWrapper needs the task instruction: pass instruction=..., "
-                "reset(options={'instruction': ...}) or return info['instruction'] from the environment"
+                f"ProgressMonitorWrapper: the instruction must be a str, actual value: {instruction!r}"
             )
-        self.monitor.reset(instruction)
-        self.decision, self._fresh, self._started = None, False, True
-        return obs, {**info, self.info_key: self._report()}
+        self.broker.reset(instruction)
+        self._fresh, self._steps = False, 0
+        return obs, {**info, self.info_key: report(self.broker, False)}
 
     def observe(
-        self, answer: str | Plan | None, *, executed_actions: Sequence[Sequence[float]] | None = None
+        self, answer: Answer, *, executed_actions: Sequence[Sequence[float]] | None = None
     ) -> Decision:
         """Give the monitor one model answer; returns its decision (also reported at the next step)."""
-        if not self._started:
+        if not self.broker.started:
             raise StateError("ProgressMonitorWrapper.observe() called before reset()")
-        self.decision = self.monitor.step(answer, executed_actions=executed_actions)
+        decision: Decision = self.broker.observe(
+            answer, executed_actions=executed_actions, env_step=self._steps
+        )
         self._fresh = True
-        return self.decision
+        return decision
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the environment (observing ``action["answer"]`` first if given that way)."""
@@ -101,17 +142,7 @@ class ProgressMonitorWrapper(gymnasium.Wrapper[Any, Any, Any, Any]):
             self.observe(action["answer"])
             action = action["action"]
         obs, reward, terminated, truncated, info = self.env.step(action)
-        report = self._report()
+        self._steps += 1
+        out = report(self.broker, self._fresh)
         self._fresh = False
-        return obs, reward, terminated, truncated, {**info, self.info_key: report}
-
-    def _report(self) -> dict[str, Any]:
-        decision = self.decision
-        return {
-            "instruction": self.monitor.instruction,
-            "rewinding": self.monitor.rewinding,
-            "drop_queued_actions": bool(
-                self._fresh and decision is not None and decision.drop_queued_actions
-            ),
-            "decision": None if decision is None else decision.to_event(),
-        }
+        return obs, reward, terminated, truncated, {**info, self.info_key: out}

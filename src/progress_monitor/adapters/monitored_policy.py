@@ -2,14 +2,25 @@
 
 The wrapper sits where openpi's ``ActionChunkBroker`` sits: it forwards ``reset()``, rewrites the
 prompt of every model call to the monitor's instruction, reads the answer from the result, steps
-the monitor and adds its :class:`~progress_monitor.monitor.Decision` to the result.
+the monitor and adds its :class:`~progress_monitor.monitor.Decision` to the result. In broker mode
+it *is* the chunk broker (:class:`~progress_monitor.broker.ChunkBroker`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from typing import Any
 
+from progress_monitor.adapters._common import (
+    AnswerWatch,
+    NewPromptPolicy,
+    check_new_prompt_policy,
+    is_new_prompt,
+    new_prompt_error,
+    pass_through,
+    read_answer,
+)
+from progress_monitor.broker import ChunkBroker, QueryInfo
 from progress_monitor.errors import StateError
 from progress_monitor.monitor import Decision, ProgressMonitor
 from progress_monitor.plan import Plan
@@ -19,19 +30,6 @@ __all__ = ["AnswerReader", "MonitoredPolicy", "read_answer"]
 Answer = str | Plan | None
 AnswerReader = str | Callable[[Mapping[str, Any]], Answer]
 """Where the answer is in a policy's result: a key, or a function of the result."""
-
-
-def read_answer(result: Mapping[str, Any], reader: AnswerReader) -> Answer:
-    """The answer (text, :class:`Plan` or ``None``) that ``reader`` finds in ``result``.
-
-    Example:
-        >>> read_answer({"text": "The number of subtasks is 1."}, "text")
-        'The number of subtasks is 1.'
-    """
-    value = result.get(reader) if isinstance(reader, str) else reader(result)
-    if value is not None and not isinstance(value, (str, Plan)):
-        raise TypeError(f"the answer must be a str, a Plan or None, actual type: {type(value).__name__}")
-    return value
 
 
 def _rows(actions: Any) -> list[Any]:
@@ -48,19 +46,28 @@ class MonitoredPolicy:
 
     Each model call gets ``obs[prompt_key]`` = the monitor's instruction (the task, or
     ``return to initial position`` during a rewind); the answer is read from the result with
-    ``answer`` and the monitor's :class:`Decision` is added as ``result[decision_key]``.
+    ``answer`` and the monitor's :class:`Decision` is added as ``result[decision_key]``. Other
+    attributes (``get_server_metadata()``, ``episode_start()``...) pass through to the policy.
 
     Two ways to run it:
 
     - ``action_horizon=None`` (default): every :meth:`infer` is one model query and returns the whole
       result. When a decision says ``drop_queued_actions``, the wrapped policy's own
       ``drop_queued_actions()`` (if it has one) is called; your loop should drop its queue too.
-    - ``action_horizon=k``: the wrapper is also the action-chunk broker. :meth:`infer` returns one
-      action at a time (``result[actions_key]`` is a single row), querying the model when the first
-      ``k`` actions of the last chunk are spent. When a rewind starts, the chunk just planned (by a
-      policy that lost progress) is dropped and the model is queried again at once with the rewind
-      instruction; with ``rewind.mode="reverse_replay"`` the recovery actions are queued instead.
-      ``result[decision_key]`` is the latest query's decision.
+    - ``action_horizon=k``: the wrapper is the action-chunk broker. :meth:`infer` returns one
+      action at a time, with every array of the result whose first dimension is the chunk length
+      sliced at that action (as openpi's ``ActionChunkBroker`` slices the whole result), querying
+      the model when the first ``k`` actions of the last chunk are spent. When a rewind starts,
+      the chunk just planned is dropped and the model is queried again at once with the rewind
+      instruction; with ``rewind.mode="reverse_replay"`` the recovery actions are served instead,
+      and the monitor records the actions actually served. ``result[decision_key]`` is the latest
+      query's decision.
+
+    **Episodes.** :meth:`reset` starts one. openpi's LIBERO example never calls ``reset`` and sends
+    the task as ``obs["prompt"]`` with every ``infer``: a prompt that is neither the episode's task
+    nor the monitor's own instruction starts a new episode (``on_new_prompt="reset"``: the policy's
+    ``reset()`` is called too) or raises (``"raise"``). Episodes of the *same* task cannot be told
+    apart this way: call :meth:`reset` between them.
 
     Args:
         policy: an object with ``infer(obs) -> dict`` (and optionally ``reset()``), or a callable.
@@ -70,8 +77,12 @@ class MonitoredPolicy:
         decision_key: the result key the decision is stored under.
         actions_key: the result key of the action chunk (broker mode).
         action_horizon: actions executed per chunk; ``None`` disables brokering.
-        on_query: called after every model query with its result (decision included), also for a
-            query whose chunk is dropped; the place to log queries (:class:`RolloutLogWriter`).
+        on_query: called with a :class:`~progress_monitor.broker.QueryInfo` after every model query
+            (episode id, query index, env step, answer, decision, raw result), also for a query
+            whose chunk is dropped: the place to log (``RolloutLogWriter.log_query``).
+        on_new_prompt: ``"reset"`` or ``"raise"`` (see Episodes).
+        missing_answer_limit: with ``answer`` a key, queries in a row whose result lacks it before
+            :class:`~progress_monitor.errors.StateError` (the first one warns); ``None``: warn only.
 
     Example:
         >>> def policy(obs):  # a fake model: the count rises, as after a dropped object
@@ -93,18 +104,14 @@ class MonitoredPolicy:
         decision_key: str = "progress_monitor",
         actions_key: str = "actions",
         action_horizon: int | None = None,
-        on_query: Callable[[dict[str, Any]], None] | None = None,
+        on_query: Callable[[QueryInfo], None] | None = None,
+        on_new_prompt: NewPromptPolicy = "reset",
+        missing_answer_limit: int | None = 5,
     ) -> None:
         infer = getattr(policy, "infer", None)
         if infer is None and not callable(policy):
             raise TypeError(
                 f"policy must have infer(obs) or be callable, actual type: {type(policy).__name__}"
-            )
-        if action_horizon is not None and (
-            isinstance(action_horizon, bool) or not isinstance(action_horizon, int) or action_horizon < 1
-        ):
-            raise ValueError(
-                f"action_horizon must be an integer >= 1 or None, actual value: {action_horizon!r}"
             )
         self.policy = policy
         self._call: Callable[[dict[str, Any]], Any] = infer if infer is not None else policy
@@ -113,95 +120,112 @@ class MonitoredPolicy:
         self.prompt_key = prompt_key
         self.decision_key = decision_key
         self.actions_key = actions_key
-        self.action_horizon = action_horizon
-        self.on_query = on_query
-        self.queries = 0
-        """Model queries made since :meth:`reset`."""
-        self._started = False
-        self._queue: list[Any] = []
-        self._executed: list[Any] = []
-        self._recovering = False
-        self._last: dict[str, Any] = {}
-        self.decision: Decision | None = None
-        """The latest decision (``None`` before the first query of an episode)."""
+        self.on_new_prompt = check_new_prompt_policy(on_new_prompt)
+        self.broker = ChunkBroker(
+            self.monitor, action_horizon=action_horizon, on_query=on_query, actions_key=actions_key
+        )
+        self._watch = AnswerWatch("MonitoredPolicy", f"result key {answer!r}", missing_answer_limit)
+        self._episode_id: str | None = None
+        self._pending = True
 
-    def reset(self, instruction: str | None = None) -> None:
+    @property
+    def action_horizon(self) -> int | None:
+        """Actions executed per chunk (``None``: no brokering)."""
+        return self.broker.action_horizon
+
+    @property
+    def on_query(self) -> Callable[[QueryInfo], None] | None:
+        """The query callback."""
+        return self.broker.on_query
+
+    @property
+    def queries(self) -> int:
+        """Model queries made since the episode started."""
+        return self.broker.queries
+
+    @property
+    def decision(self) -> Decision | None:
+        """The latest decision (``None`` before the first query of an episode)."""
+        return self.broker.decision  # type: ignore[no-any-return]
+
+    def __getattr__(self, name: str) -> Any:
+        # Only called for attributes not found here: get_server_metadata, episode_start... pass through.
+        if name in ("policy", "broker") or name.startswith("__"):
+            raise AttributeError(name)
+        return pass_through(self, self.policy, name)
+
+    def reset(self, instruction: str | None = None, *, episode_id: str | None = None) -> None:
         """Start an episode: reset the wrapped policy and the queue; the monitor gets ``instruction``,
         or else ``obs[prompt_key]`` of the next :meth:`infer`."""
         reset = getattr(self.policy, "reset", None)
         if callable(reset):
             reset()
-        self._queue, self._executed, self._last = [], [], {}
-        self._recovering = False
-        self.decision = None
-        self.queries = 0
-        self._started = instruction is not None
+        self._episode_id = episode_id
+        self._pending = instruction is None
+        self.broker.decision = None
+        self.broker.drop_queued_actions()
         if instruction is not None:
-            self.monitor.reset(instruction)
+            self.broker.reset(instruction, episode_id=episode_id)
 
     def _start(self, obs: Mapping[str, Any]) -> None:
-        instruction = obs.get(self.prompt_key)
-        if not isinstance(instruction, str):
-            raise StateError(
-                f"MonitoredPolicy needs the task instruction: call reset(instruction) or put it in "
-                f"obs[{self.prompt_key!r}]"
-            )
-        self.monitor.reset(instruction)
-        self._started = True
+        prompt = obs.get(self.prompt_key)
+        if self._pending:
+            if not isinstance(prompt, str):
+                raise StateError(
+                    f"MonitoredPolicy needs the task instruction: call reset(instruction) or put it in "
+                    f"obs[{self.prompt_key!r}]"
+                )
+            self.broker.reset(prompt, episode_id=self._episode_id)
+            self._pending = False
+            return
+        broker = self.broker
+        rewind = self.monitor.config.rewind.instruction
+        if isinstance(prompt, str) and is_new_prompt(prompt, broker.task, broker.instruction, rewind):
+            if self.on_new_prompt == "raise":
+                raise new_prompt_error("MonitoredPolicy", broker.task, prompt)
+            self.reset(prompt)
 
-    def _query(self, obs: Mapping[str, Any]) -> dict[str, Any]:
-        result = self._call({**obs, self.prompt_key: self.monitor.instruction})
+    def _query(self, obs: Mapping[str, Any]) -> tuple[dict[str, Any], Answer]:
+        result = self._call({**obs, self.prompt_key: self.broker.instruction})
         if not isinstance(result, Mapping):
             raise TypeError(f"the policy must return a dict, actual type: {type(result).__name__}")
-        # In broker mode the actions really executed since the last query are known (maybe none);
-        # otherwise the monitor takes the answer's own chunk as executed.
-        executed = self._executed if self.action_horizon is not None else None
-        self._executed = []
-        decision = self.monitor.step(read_answer(result, self.answer), executed_actions=executed)
-        self.decision = decision
-        if decision.drop_queued_actions:
+        if isinstance(self.answer, str):
+            self._watch.seen(self.answer in result, result.keys())
+        return dict(result), read_answer(result, self.answer)
+
+    def _after(self, decision: Decision | None) -> None:
+        if decision is not None and decision.drop_queued_actions:
             drop = getattr(self.policy, "drop_queued_actions", None)
             if callable(drop):
                 drop()
-        self.queries += 1
-        out = {**result, self.decision_key: decision}
-        if self.on_query is not None:
-            self.on_query(out)
-        return out
 
     def infer(self, obs: Mapping[str, Any]) -> dict[str, Any]:
         """One model query (or, in broker mode, one action); see the class docs."""
-        if not self._started:
-            self._start(obs)
-        if self.action_horizon is None:
-            return self._query(obs)
-        if not self._queue:
-            result = self._query(obs)
-            decision: Decision = result[self.decision_key]
-            # Recovery actions undo the executed ones: they are not recorded as executed themselves.
-            self._recovering = decision.recovery_actions is not None
-            if decision.recovery_actions is not None:
-                chunk: Sequence[Any] = decision.recovery_actions
-            else:
-                if decision.rewind_started:
-                    result = self._query(obs)  # the rewind instruction acts at once
-                chunk = _rows(result.get(self.actions_key, ()))[: self.action_horizon]
-            self._queue = list(chunk)
-            self._last = {k: v for k, v in result.items() if k != self.actions_key}
-            if not self._queue:
+        self._start(obs)
+        broker = self.broker
+        if broker.action_horizon is None:
+            result, answer = self._query(obs)
+            decision = broker.observe(answer, result=result)
+            self._after(decision)
+            return {**result, self.decision_key: decision}
+        while broker.needs_query:
+            result, answer = self._query(obs)
+            if self.actions_key not in result:
                 raise ValueError(f"the policy returned no actions under {self.actions_key!r}")
-        action = self._queue.pop(0)
-        if not self._recovering:
-            self._executed.append([float(v) for v in action])
-        return {**self._last, self.actions_key: action, self.decision_key: self.decision}
+            self._after(broker.receive(answer, _rows(result[self.actions_key]), result=result))
+        served = broker.next()
+        out = dict(served.result) if isinstance(served.result, Mapping) else {}
+        out[self.actions_key] = served.action
+        out[self.decision_key] = broker.decision
+        return out
 
     __call__ = infer
 
     @property
     def queued_actions(self) -> int:
         """Actions left in the broker's queue."""
-        return len(self._queue)
+        return self.broker.queued_actions
 
     def drop_queued_actions(self) -> None:
         """Forget the queued actions: the next :meth:`infer` queries the model."""
-        self._queue = []
+        self.broker.drop_queued_actions()

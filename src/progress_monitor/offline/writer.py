@@ -12,6 +12,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
+from progress_monitor.broker import QueryInfo
 from progress_monitor.errors import StateError
 from progress_monitor.monitor import Decision
 from progress_monitor.offline.logs import ROLLOUT_FORMAT, ROLLOUT_VERSION
@@ -97,7 +98,8 @@ class RolloutLogWriter:
             query: the 0-based query index; strictly increasing within an episode.
             env_step: the environment step of the query.
             answer: the answer text, or ``None`` if the model gave none.
-            plan: the parsed plan (a :class:`Plan` or its ``to_dict()``), or ``None``.
+            plan: the parsed plan (a :class:`Plan` or its ``to_dict()``); default: the plan the
+                monitor read (``decision.plan``), else ``None``.
             decision: the monitor's :class:`Decision` (or its event dict) for this query.
             instruction: the instruction the model was given (default: the previous query's
                 ``decision.instruction`` in this episode, else ``task``).
@@ -123,6 +125,8 @@ class RolloutLogWriter:
                 f"actual value: {query!r}"
             )
         event = _decision_dict(decision)
+        if plan is None and isinstance(decision, Decision):
+            plan = decision.plan
         if instruction is None:
             instruction = self._next_instruction
         if event is not None and isinstance(event.get("instruction"), str):
@@ -142,6 +146,29 @@ class RolloutLogWriter:
         )
         self._queries += 1
         self._last_query = query
+
+    def log_query(self, info: QueryInfo) -> None:
+        """Record a query an adapter reports: pass ``on_query=log.log_query`` to any adapter.
+
+        The answer is stored as text when it is text (the model's own words), the plan as the
+        monitor read it (``Decision.plan``, or the answer itself when it is a plan). End each
+        episode with :meth:`end_episode` (``info.episode_id`` names it).
+        """
+        answer = info.answer if isinstance(info.answer, str) else None
+        plan = getattr(info.decision, "plan", None)
+        if plan is None and isinstance(info.answer, Plan):
+            plan = info.answer
+        decision = info.decision if isinstance(info.decision, (Decision, Mapping)) else None
+        self.write_query(
+            info.episode_id,
+            info.task,
+            query=info.query,
+            env_step=info.env_step,
+            answer=answer,
+            plan=plan,
+            decision=decision,
+            instruction=info.instruction,
+        )
 
     def end_episode(
         self, episode: str, *, success: bool | None, length: int | None, task: str | None = None, **extra: Any

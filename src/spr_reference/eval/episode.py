@@ -127,17 +127,6 @@ def _needs_wrist(model_key: str) -> bool:
     return bool(checkpoint_model_config(model_key).get("wrist", False))
 
 
-def _answer_text(query: Any) -> str | None:
-    if isinstance(query.answer, str):
-        return query.answer
-    from progress_monitor import format_plan
-
-    try:
-        return format_plan(query.plan)
-    except Exception:
-        return None
-
-
 def write_episode_log(
     path: str | Path,
     episode_id: str,
@@ -148,6 +137,10 @@ def write_episode_log(
     extra: dict[str, Any] | None = None,
 ) -> Path:
     """Write one episode's per-query log (``progress-monitor replay`` reads it) and return its path.
+
+    Each query records the model's own text (``QueryRecord.text``: for the SPR model its decoded
+    answer with ``<ACT_k>`` action tokens; ``None`` for a policy that answers with a plan) and the
+    plan the monitor read (``QueryRecord.plan``, i.e. ``Decision.plan``), never a re-formatted text.
 
     Args:
         path: the JSONL file (written atomically by :class:`progress_monitor.RolloutLogWriter`).
@@ -168,7 +161,7 @@ def write_episode_log(
                 instruction,
                 query=i,
                 env_step=q.step,
-                answer=_answer_text(q),
+                answer=q.text,
                 plan=q.plan,
                 decision=q.decision,
                 instruction=q.instruction,
@@ -227,7 +220,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
             success=result.success,
             steps=result.steps,
             success_step=result.success_step,
-            rewinds=max(result.rewinds, len(rewind_steps)),
+            rewinds=result.rewinds,
             anomalies=len(result.anomalies),
             rewind_steps=rewind_steps,
             recovered=bool(result.success and rewind_steps and result.success_step > rewind_steps[0]),

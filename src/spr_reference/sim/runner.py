@@ -1,14 +1,17 @@
 """The closed-loop runner: policy -> answer + action chunk -> monitor -> instruction -> policy.
 
-``run_episode`` executes each chunk, hands every answer to the monitor, passes the monitor's
-instruction to the next query and drops the queued actions when a rewind starts (the chunk the
+``run_episode`` brokers the chunks with the core's :class:`progress_monitor.ChunkBroker` (the
+same broker as ``MonitoredPolicy`` and ``MonitoredLeRobotPolicy``): it executes each chunk, hands
+every answer and the actions actually executed since the last query to the monitor, passes the
+monitor's instruction to the next query and drops the chunk when a rewind starts (the chunk the
 triggering answer came with is never executed; the next query is made at once under the rewind
 instruction). The last chunk of a rewind is executed; the task instruction returns at the query
-after it. Images are rendered only on query steps.
+after it. In reverse-replay mode the recovery actions are executed instead. Images are rendered
+only on query steps.
 
-The ``monitor`` is duck-typed: ``reset(instruction)`` and ``step(answer) -> decision`` where the
-decision has ``instruction``, ``rewinding``, ``anomaly`` and ``drop_queued_actions``
-(:class:`progress_monitor.ProgressMonitor` fits).
+The ``monitor`` is duck-typed: ``reset(instruction)`` and ``step(answer, *, executed_actions)``
+returning a decision with ``instruction``, ``anomaly``, ``rewind_started`` and, optionally,
+``recovery_actions``, ``plan`` and ``parse_error`` (:class:`progress_monitor.ProgressMonitor` fits).
 
 Example:
     >>> env = make_env("lift")  # doctest: +SKIP
@@ -20,15 +23,14 @@ Example:
 from __future__ import annotations
 
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor import Plan, Point
+from progress_monitor import ChunkBroker, Plan, Point, QueryInfo
 
 if TYPE_CHECKING:
     from spr_reference.sim.env import Observation, SimEnv
@@ -55,7 +57,7 @@ class Monitor(Protocol):
 
     def reset(self, instruction: str) -> None: ...
 
-    def step(self, answer: Any) -> Any: ...
+    def step(self, answer: Any, *, executed_actions: Sequence[Sequence[float]] | None = None) -> Any: ...
 
 
 class StepHook(Protocol):
@@ -71,13 +73,15 @@ class QueryRecord:
     Attributes:
         step: control step at which the query was made.
         instruction: the instruction the policy was given.
-        answer: the raw answer (text or plan).
-        plan: the parsed plan (``None`` when the text could not be parsed).
-        parse_error: why the text could not be parsed, else ``None``.
+        answer: the raw answer (text or plan) the monitor was given.
+        plan: the plan the monitor read (``Decision.plan``; without a monitor, the answer read as a
+            default monitor reads it); ``None`` when it could not be read.
+        parse_error: why the answer could not be (fully) read, else ``None``.
         decision: the monitor's decision, or ``None`` without a monitor.
         true_grip_pixel: the grip site on the 256 grid at the query (``None`` when off-screen).
-        executed: how many actions of this query's chunk were executed.
+        executed: how many actions of this query's chunk (or recovery) were executed.
         dropped: how many were dropped (a rewind started, or the episode ended).
+        text: the model's own answer text (``output.text``, or the answer when it is text), if any.
     """
 
     step: int
@@ -89,6 +93,7 @@ class QueryRecord:
     true_grip_pixel: Point | None
     executed: int = 0
     dropped: int = 0
+    text: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,7 +105,7 @@ class EpisodeResult:
         steps: control steps executed.
         success_step: the first step at which the check passed (``None`` if never).
         queries: the per-query log.
-        rewinds: how many rewinds started.
+        rewinds: how many rewinds started (``Decision.rewind_started``; a reverse replay counts).
         anomalies: ``(query index, step, anomaly)`` for each query whose decision had one.
         faults: names of the faults that fired, with their step.
         wall_time: seconds spent in the episode; ``policy_time``: of those, inside the policy.
@@ -118,7 +123,7 @@ class EpisodeResult:
     extras: dict[str, Any] = field(default_factory=dict)
 
 
-def _split(output: Any) -> tuple[Plan | str, NDArray[np.float64]]:
+def _split(output: Any) -> tuple[Plan | str, NDArray[np.float64], str | None]:
     if hasattr(output, "answer") and hasattr(output, "actions"):
         answer, actions = output.answer, output.actions
     elif isinstance(output, tuple) and len(output) == 2:
@@ -134,18 +139,19 @@ def _split(output: Any) -> tuple[Plan | str, NDArray[np.float64]]:
         chunk = chunk[None]
     if chunk.ndim != 2 or chunk.shape[1] != 7:
         raise ValueError(f"a policy action chunk must have shape (k, 7), actual shape: {chunk.shape}")
-    return answer, chunk
+    text = getattr(output, "text", None)
+    return answer, chunk, text if isinstance(text, str) else (answer if isinstance(answer, str) else None)
 
 
-def _read(answer: Plan | str) -> tuple[Plan | None, str | None]:
+def _read(answer: Plan | str, decision: Any) -> tuple[Plan | None, str | None]:
+    """The monitor's own reading of the answer, or (without one) a default monitor's."""
+    if decision is not None and hasattr(decision, "plan"):
+        return decision.plan, getattr(decision, "parse_error", None)
     if isinstance(answer, Plan):
         return answer, None
-    from progress_monitor import PlanError, parse_plan
+    from progress_monitor.parser import parse_for_monitor
 
-    try:
-        return parse_plan(answer), None
-    except PlanError as err:
-        return None, str(err)
+    return parse_for_monitor(answer)
 
 
 def run_episode(
@@ -163,6 +169,7 @@ def run_episode(
     seed: int = 0,
     stop_on_success: bool = True,
     hooks: Sequence[StepHook] = (),
+    on_query: Callable[[QueryInfo], None] | None = None,
 ) -> EpisodeResult:
     """Run one closed-loop episode.
 
@@ -180,6 +187,8 @@ def run_episode(
         seed: seeds the faults' random generator.
         stop_on_success: end the episode as soon as the success check passes.
         hooks: called after the reset and after each step (recording).
+        on_query: called with a :class:`progress_monitor.QueryInfo` after every model query, as
+            the adapters call it (``RolloutLogWriter.log_query`` fits).
     """
     from spr_reference.sim.faults import FaultSet
 
@@ -196,85 +205,56 @@ def run_episode(
     else:
         obs = env.observe(render=render)
     task_instruction = env.instruction if instruction is None else instruction
-    current = task_instruction
-    if monitor is not None:
-        monitor.reset(task_instruction)
+    broker = ChunkBroker(monitor, action_horizon=execute, on_query=on_query)
+    broker.reset(task_instruction)
     active = FaultSet(faults, env, seed)
     for hook in hooks:
         hook(env, obs, None)
     queries: list[QueryRecord] = []
+    counts: list[list[int]] = []  # per query: [executed, dropped]
     anomalies: list[tuple[int, int, Any]] = []
-    queue: deque[NDArray[np.float64]] = deque()
-    rewinds = 0
     policy_time = 0.0
     success_step: int | None = None
-    last_dropped = False
-    was_rewinding = False
     while env.step_count < limit:
-        if not queue:
+        while broker.needs_query:
             if obs.image is None and render:
                 obs = env.observe(render=True)
+            given = broker.instruction
             t0 = time.perf_counter()
-            answer, chunk = _split(policy(obs, current))
+            answer, chunk, text = _split(policy(obs, given))
             policy_time += time.perf_counter() - t0
-            plan, error = _read(answer)
-            decision = monitor.step(answer) if monitor is not None else None
-            record = QueryRecord(obs.step, current, answer, plan, error, decision, obs.grip_pixel.grid)
-            if execute is not None:
-                chunk = chunk[:execute]
-            if decision is not None:
-                if getattr(decision, "anomaly", None) is not None:
-                    anomalies.append((len(queries), obs.step, decision.anomaly))
-                starts = bool(decision.rewinding) and not was_rewinding
-                was_rewinding = bool(decision.rewinding)
-                rewinds += starts
-                drop = starts and bool(decision.drop_queued_actions)
-                current = decision.instruction
-                recovery = getattr(decision, "recovery_actions", None)
-                if recovery is not None:
-                    chunk = np.asarray(recovery, dtype=np.float64).reshape(-1, 7)
-                elif drop and not last_dropped:
-                    queries.append(_with(record, 0, len(chunk)))
-                    last_dropped = True
-                    continue
-            last_dropped = False
-            queue.extend(chunk)
-            queries.append(_with(record, len(chunk), 0))
-        action = active.filter_action(queue.popleft(), env.step_count)
-        obs = env.step(action, render=render and not queue)
+            decision = broker.receive(answer, list(chunk))
+            plan, error = _read(answer, decision)
+            if getattr(decision, "anomaly", None) is not None:
+                anomalies.append((len(queries), obs.step, decision.anomaly))
+            queries.append(
+                QueryRecord(obs.step, given, answer, plan, error, decision, obs.grip_pixel.grid, text=text)
+            )
+            dropped = 0 if broker.queued_actions else len(chunk[:execute])
+            counts.append([0, dropped])
+        served = broker.next()
+        counts[served.query][0] += 1
+        action = active.filter_action(served.action, env.step_count)
+        obs = env.step(action, render=render and broker.needs_query)
         if active.after_step(env.step_count):
-            obs = env.observe(render=render and not queue)
+            obs = env.observe(render=render and broker.needs_query)
         for hook in hooks:
             hook(env, obs, action)
         if success_step is None and env.check_success():
             success_step = env.step_count
             if stop_on_success:
                 break
-    if queue and queries:
-        last = queries[-1]
-        queries[-1] = _with(last, last.executed - len(queue), last.dropped + len(queue))
+    if counts:
+        counts[-1][1] += broker.drop_queued_actions()
+    records = tuple(replace(q, executed=e, dropped=d) for q, (e, d) in zip(queries, counts, strict=True))
     return EpisodeResult(
         success=success_step is not None,
         steps=env.step_count,
         success_step=success_step,
-        queries=tuple(queries),
-        rewinds=rewinds,
+        queries=records,
+        rewinds=broker.rewinds,
         anomalies=tuple(anomalies),
         faults=active.fired,
         wall_time=time.perf_counter() - start,
         policy_time=policy_time,
-    )
-
-
-def _with(record: QueryRecord, executed: int, dropped: int) -> QueryRecord:
-    return QueryRecord(
-        record.step,
-        record.instruction,
-        record.answer,
-        record.plan,
-        record.parse_error,
-        record.decision,
-        record.true_grip_pixel,
-        executed,
-        dropped,
     )
