@@ -163,6 +163,7 @@ class MonitoredPolicy:
         self._episode_id = episode_id
         self._pending = instruction is None
         self.broker.decision = None
+        self.broker.queries = 0
         self.broker.drop_queued_actions()
         if instruction is not None:
             self.broker.reset(instruction, episode_id=episode_id)
