@@ -3,8 +3,9 @@
 1. Write 200 synthetic rollouts (30% failures: dropped objects, stuck arms) with
    ``RolloutLogWriter``, and a few rollouts in the public SPR per-frame JSON format.
 2. Replay two presets over both, and print when they would have fired and how they did.
-3. Calibrate the count and stagnation windows and the pixel tolerance so that at most 10% of
-   successful rollouts raise a false alarm (split-conformal guarantee), with a seeded 30% hold-out.
+3. Calibrate the count and stagnation windows and the pixel tolerance, each detector on its own
+   with half the budget, so that at most 10% of successful rollouts raise a false alarm
+   (split-conformal guarantee with Bonferroni), with a seeded 30% hold-out.
 4. Replay the calibrated config (the same JSON ``progress-monitor replay --config`` reads).
 
 The same steps from a shell::
@@ -76,11 +77,11 @@ def main() -> None:
         raise SystemExit(f"calibration found no configuration: {result.notes}")
     cfg = root / "cfg.json"
     cfg.write_text(result.config.model_dump_json(indent=2))
-    c, s = result.config.count, result.config.stagnation
-    print(
-        f"\ncalibrated on {result.calibration_successes} successes: count window {c.window}, "
-        f"stagnation window {s.window}, tolerance {s.tolerance:g} px"
-    )
+    share = f"alpha/{len(result.detectors)}"
+    print(f"\ncalibrated on {result.calibration_successes} successes, {share} per detector:")
+    for d in result.detectors:
+        kept = d.chosen.config if d.chosen is not None else None
+        print(f"  {d.name}: {kept.model_dump(exclude={'type', 'name'}) if kept else d.note}")
     if result.test is not None:
         print("held-out test split:\n" + markdown_table([result.test]))
 

@@ -16,6 +16,8 @@ from pathlib import Path
 from typing import Any, Final, TextIO
 
 from progress_monitor.config import MonitorConfig
+from progress_monitor.detectors.registry import DETECTORS, detector_type
+from progress_monitor.detectors.spec import DetectorConfig
 from progress_monitor.errors import ConfigError
 from progress_monitor.offline.calibrate import CalibrationGrid, CalibrationResult, calibrate
 from progress_monitor.offline.logs import (
@@ -106,16 +108,37 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument(
         "--base", default="preset:paper", metavar="CFG", help="config whose other settings are kept"
     )
-    grid = CalibrationGrid()
-    cp.add_argument("--count-windows", type=_ints, default=grid.count_windows, metavar="3,4,...")
-    cp.add_argument("--count-confirms", type=_ints, default=grid.count_confirms, metavar="2,...")
-    cp.add_argument("--stagnation-windows", type=_ints, default=grid.stagnation_windows, metavar="4,8,...")
-    cp.add_argument("--tolerances", type=_floats, default=grid.stagnation_tolerances, metavar="0,1,...")
+    cp.add_argument(
+        "--detectors",
+        type=_names,
+        default=None,
+        metavar="TYPE,...",
+        help="detectors to calibrate (the base's settings where it has them, else defaults); "
+        f"default: the base's enabled ones. Types: {', '.join(DETECTORS)}",
+    )
+    cp.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="DETECTOR.PARAM=v1,v2",
+        help="values searched for one parameter (repeatable), e.g. trajectory_stagnation.tolerance=0,2,4",
+    )
+    cp.add_argument("--count-windows", type=_ints, default=None, metavar="3,4,...")
+    cp.add_argument("--count-confirms", type=_ints, default=None, metavar="2,...")
+    cp.add_argument("--stagnation-windows", type=_ints, default=None, metavar="4,8,...")
+    cp.add_argument("--tolerances", type=_floats, default=None, metavar="0,1,...")
+    cp.add_argument(
+        "--profile", type=float, default=0.5, help="fraction of calibration episodes fitted detectors fit on"
+    )
     cp.add_argument("--holdout", type=float, default=0.3, help="fraction held out as the test split")
     cp.add_argument("--seed", type=int, default=0, help="seed of the calibration/test split")
     cp.add_argument("--out", type=Path, metavar="CFG.json", help="write the chosen MonitorConfig here")
     cp.add_argument("--json", type=Path, metavar="OUT", help="write the full calibration report as JSON")
     return parser
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(t.strip() for t in text.split(",") if t.strip())
 
 
 def _config(spec: str) -> MonitorConfig:
@@ -199,14 +222,13 @@ class _Reader:
 
 
 def _per_detector(configs: dict[str, MonitorConfig]) -> dict[str, MonitorConfig]:
-    """Each config's detectors alone: ``NAME:count`` and ``NAME:stagnation``, when both are enabled."""
+    """Each config's detectors alone (``NAME:count``, ``NAME:stagnation``...), when it has several."""
     out = {}
     for name, config in configs.items():
-        if config.count.enabled and config.stagnation.enabled:
-            off_stag = config.stagnation.model_copy(update={"enabled": False})
-            off_count = config.count.model_copy(update={"enabled": False})
-            out[f"{name}:count"] = config.model_copy(update={"stagnation": off_stag})
-            out[f"{name}:stagnation"] = config.model_copy(update={"count": off_count})
+        enabled = [d for d in config.detectors if d.enabled]
+        if len(enabled) > 1:
+            for entry in enabled:
+                out[f"{name}:{entry.short_label}"] = config.with_detectors([entry])
     return out
 
 
@@ -249,51 +271,78 @@ def _replay(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     return EXIT_OK
 
 
+def _describe_entry(entry: DetectorConfig) -> str:
+    keys = ("thresholds", "default") if entry.fitted else tuple(entry.calibration)
+    shown = " ".join(f"{k}={getattr(entry, k)}" for k in keys)
+    return f"{entry.detector_name} {shown}".strip()
+
+
 def _describe(config: MonitorConfig) -> str:
-    c, s = config.count, config.stagnation
-    parts = []
-    if c.enabled:
-        parts.append(f"count window={c.window} confirm={c.confirm}")
-    if s.enabled:
-        parts.append(f"stagnation window={s.window} tolerance={s.tolerance:g}")
-    return ", ".join(parts) or "(no detector enabled)"
+    parts = [_describe_entry(d) for d in config.detectors if d.enabled]
+    return "; ".join(parts) or "(no detector enabled)"
+
+
+def _cell(value: float | None, digits: int) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
 
 
 def _calibration_report(result: CalibrationResult, out: TextIO) -> None:
     out.write(
         f"calibration: alpha={result.alpha:g}, {result.calibration_successes} calibration successes, "
-        f"holdout={result.holdout:g}, seed={result.seed}, {len(result.chains)} chain(s)\n\n"
+        f"holdout={result.holdout:g}, seed={result.seed}, {len(result.detectors)} detector(s), "
+        f"alpha/{len(result.detectors)} each\n\n"
     )
     out.write(
-        "| chain | budget | allowed false alarms | chosen | false alarms | recall | queries to detection |\n"
+        "| detector | chain | budget | successes | allowed false alarms | chosen | false alarms "
+        "| recall | queries to detection |\n"
     )
-    out.write("|---|---|---|---|---|---|---|\n")
-    for p in result.picks:
-        m = p.calibration
-        recall = "-" if m is None or m.recall is None else f"{m.recall:.3f}"
-        ttd = (
-            "-" if m is None or m.mean_queries_to_detection is None else f"{m.mean_queries_to_detection:.1f}"
-        )
-        chosen = "none" if p.config is None else f"[{p.position}] {_describe(p.config)}"
-        out.write(
-            f"| {p.chain} | {p.budget:.4g} | {p.allowed} | {chosen} | {p.calibration_false_alarms} "
-            f"| {recall} | {ttd} |\n"
-        )
+    out.write("|---|---|---|---|---|---|---|---|---|\n")
+    for d in result.detectors:
+        for p in d.picks:
+            m = p.calibration
+            chosen = "none" if p.config is None else f"[{p.position}] {_describe_entry(p.config)}"
+            mark = " (kept)" if d.chosen is p else ""
+            out.write(
+                f"| {d.name}{mark} | {p.chain} | {p.budget:.4g} | {p.successes} | {p.allowed} | {chosen} "
+                f"| {p.calibration_false_alarms} | {_cell(None if m is None else m.recall, 3)} "
+                f"| {_cell(None if m is None else m.mean_queries_to_detection, 1)} |\n"
+            )
     for note in result.notes:
         out.write(f"\nnote: {note}\n")
     if result.notes:
         out.write("\n")
-    if result.chosen is not None and result.config is not None:
-        out.write(f"\nchosen: chain {result.chosen.chain}: {_describe(result.config)}\n")
+    if result.config is not None:
+        out.write(f"\nchosen: {_describe(result.config)}\n")
+        if result.calibration is not None:
+            out.write("\ncalibration split:\n\n" + markdown_table([result.calibration]) + "\n")
         if result.test is not None and result.test.episodes:
             out.write("\nheld-out test split:\n\n" + markdown_table([result.test]) + "\n")
 
 
-def _calibrate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+def _base(args: argparse.Namespace) -> MonitorConfig:
     base = _config(args.base)
+    if args.detectors is None:
+        return base
+    entries = []
+    for name in args.detectors:
+        try:
+            kind = detector_type(name)
+        except KeyError as err:
+            raise _UsageError(f"--detectors: {err}") from None
+        own = next((d for d in base.detectors if d.type == name), None)
+        entries.append(kind.model_validate({"type": name}) if own is None else own.with_params(enabled=True))
     try:
+        return base.with_detectors(entries)
+    except ConfigError as err:
+        raise _UsageError(f"--detectors: {err}") from None
+
+
+def _calibrate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    base = _base(args)
+    try:
+        parsed = CalibrationGrid.parse(args.grid)
         grid = CalibrationGrid(
-            args.count_windows, args.count_confirms, args.stagnation_windows, args.tolerances
+            parsed.values, args.count_windows, args.count_confirms, args.stagnation_windows, args.tolerances
         )
     except ConfigError as error:
         raise _UsageError(str(error)) from None
@@ -306,6 +355,7 @@ def _calibrate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
             grid=grid,
             holdout=args.holdout,
             seed=args.seed,
+            profile=args.profile,
             on_episode=lambda _: reader.progress.update(),
         )
     except ConfigError as error:
@@ -313,6 +363,11 @@ def _calibrate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     reader.close()
     if reader.progress.count == 0:
         raise _InputError(f"no episode found in {' '.join(args.logs)}")
+    if result.rewound and not args.quiet:
+        err.write(
+            f"warning: {result.rewound} episode(s) contain rewinds of a recording monitor; calibrate on "
+            "rollouts without the monitor (a rewind that rescued an episode is not a false alarm)\n"
+        )
     _calibration_report(result, out)
     if reader.rewound:
         out.write(

@@ -2,104 +2,33 @@
 
 from __future__ import annotations
 
-import contextvars
-import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, SerializeAsAny, field_validator, model_validator
 
-from progress_monitor.detectors.base import MissingPolicy
+from progress_monitor._config_base import _Config, validate_nested
+from progress_monitor.detectors.count_regression import CountRegressionConfig
+from progress_monitor.detectors.spec import DetectorConfig
+from progress_monitor.detectors.stagnation import TrajectoryStagnationConfig
 from progress_monitor.errors import ConfigError
 from progress_monitor.recovery import GripperReplay
 from progress_monitor.rewind import REWIND_INSTRUCTION
 
 __all__ = [
     "CountRegressionConfig",
+    "DetectorConfig",
     "MonitorConfig",
     "RewindConfig",
     "TrajectoryStagnationConfig",
 ]
 
-
-_NESTING: contextvars.ContextVar[int] = contextvars.ContextVar("config_nesting", default=0)
-
-
-def _as_config_error(err: ValidationError) -> ConfigError:
-    first = err.errors()[0]
-    field = ".".join(str(part) for part in first["loc"]) or "config"
-    detail = first["msg"]
-    more = len(err.errors()) - 1
-    if more:
-        detail += f" (and {more} more problem{'s' if more > 1 else ''})"
-    return ConfigError(field, first.get("input"), detail)
-
-
-class _Config(BaseModel):
-    """Frozen, strict-keys pydantic model whose validation errors are :class:`ConfigError`."""
-
-    model_config: ClassVar[ConfigDict] = ConfigDict(
-        frozen=True, extra="forbid", strict=False, validate_default=True
-    )
-
-    def __init__(self, **data: Any) -> None:
-        # Nested configs are built through __init__ too: only the outermost call translates errors.
-        token = _NESTING.set(_NESTING.get() + 1)
-        try:
-            super().__init__(**data)
-        except ValidationError as err:
-            if _NESTING.get() > 1:
-                raise
-            raise _as_config_error(err) from None
-        finally:
-            _NESTING.reset(token)
-
-    @classmethod
-    def model_validate(cls, obj: Any, **kwargs: Any) -> Any:
-        try:
-            return super().model_validate(obj, **kwargs)
-        except ValidationError as err:
-            raise _as_config_error(err) from None
-
-    @classmethod
-    def model_validate_json(cls, json_data: str | bytes | bytearray, **kwargs: Any) -> Any:
-        try:
-            return super().model_validate_json(json_data, **kwargs)
-        except ValidationError as err:
-            raise _as_config_error(err) from None
-
-
-class CountRegressionConfig(_Config):
-    """Settings of :class:`~progress_monitor.CountRegression` (see its docs for the rule)."""
-
-    enabled: bool = True
-    window: int = Field(4, ge=2, le=1000, description="counts kept")
-    confirm: int = Field(2, ge=1, description="recent readings that must all show the change")
-    rise: int = Field(1, ge=1, description="increase that counts as a regression")
-    drop: int | None = Field(None, ge=1, description="decrease that also fires; None to ignore")
-    on_missing: MissingPolicy = "skip"
-
-    @model_validator(mode="after")
-    def _window_holds_confirm(self) -> CountRegressionConfig:
-        if self.window < self.confirm + 1:
-            raise ValueError(f"window ({self.window}) must be >= confirm + 1 ({self.confirm + 1})")
-        return self
-
-
-class TrajectoryStagnationConfig(_Config):
-    """Settings of :class:`~progress_monitor.TrajectoryStagnation`."""
-
-    enabled: bool = True
-    window: int = Field(8, ge=2, le=1000, description="trajectories that must agree")
-    tolerance: float = Field(0.0, ge=0.0, description="pixels still counted as unchanged")
-    on_missing: MissingPolicy = "skip"
-
-    @field_validator("tolerance")
-    @classmethod
-    def _finite(cls, value: float) -> float:
-        if not math.isfinite(value):
-            raise ValueError("tolerance must be finite")
-        return value
+_LEGACY: dict[str, type[DetectorConfig]] = {
+    "count": CountRegressionConfig,
+    "stagnation": TrajectoryStagnationConfig,
+}
+"""The sections of the first config format: ``count`` and ``stagnation``, one detector each."""
 
 
 class RewindConfig(_Config):
@@ -120,24 +49,120 @@ class RewindConfig(_Config):
     replay_gripper: GripperReplay = "hold"
 
 
+def _detector_config(data: Any, where: str) -> DetectorConfig:
+    from progress_monitor.detectors.registry import DETECTORS, detector_type
+
+    if isinstance(data, DetectorConfig):
+        return data
+    if not isinstance(data, Mapping):
+        raise ConfigError(where, data, "a detector must be an object with a 'type'")
+    if "type" not in data:
+        raise ConfigError(f"{where}.type", None, f"missing; valid names: {', '.join(sorted(DETECTORS))}")
+    try:
+        cls = detector_type(data["type"])
+    except KeyError as err:
+        raise ConfigError(f"{where}.type", data["type"], str(err).split("; ", 1)[1]) from None
+    config: DetectorConfig = validate_nested(cls, data, where)
+    return config
+
+
 class MonitorConfig(_Config):
     """Everything a :class:`~progress_monitor.ProgressMonitor` needs. Frozen; JSON round-trips.
+
+    ``detectors`` lists the detectors, each an object whose ``type`` names a registered detector
+    (:data:`progress_monitor.detectors.registry.DETECTORS`) and whose other keys are its settings;
+    the monitor combines them with ``combine``. The first config format, with a ``count`` and a
+    ``stagnation`` section, is still read: it means ``detectors = [count, stagnation]`` (either
+    section defaulting), and :attr:`count` / :attr:`stagnation` still read those detectors.
 
     Example:
         >>> cfg = MonitorConfig(stagnation={"tolerance": 2})
         >>> MonitorConfig.model_validate_json(cfg.model_dump_json()) == cfg
         True
+        >>> [d.type for d in cfg.detectors]
+        ['count_regression', 'trajectory_stagnation']
         >>> MonitorConfig.preset("sprvla").stagnation.enabled
         False
+        >>> stall = MonitorConfig(detectors=[{"type": "progress_stall", "thresholds": {"1": 20}}])
+        >>> stall.detectors[0].thresholds, stall.count.enabled
+        ({1: 20}, False)
     """
 
-    count: CountRegressionConfig = CountRegressionConfig()
-    stagnation: TrajectoryStagnationConfig = TrajectoryStagnationConfig()
+    detectors: tuple[SerializeAsAny[DetectorConfig], ...] = (
+        CountRegressionConfig(),
+        TrajectoryStagnationConfig(),
+    )
     rewind: RewindConfig = RewindConfig()
     combine: Literal["any", "all"] = "any"
     parse: Literal["strict", "lenient"] = Field(
         "lenient", description="lenient reads what it can of a flawed answer; strict skips it"
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_sections(cls, data: Any) -> Any:
+        if not isinstance(data, Mapping) or not any(k in data for k in _LEGACY):
+            return data
+        data = dict(data)
+        if "detectors" in data:
+            key = next(k for k in _LEGACY if k in data)
+            raise ConfigError(
+                key, data[key], "give the detectors as a 'detectors' list or as count/stagnation, not both"
+            )
+        data["detectors"] = tuple(
+            validate_nested(section, data.pop(key) if key in data else {}, key)
+            for key, section in _LEGACY.items()
+        )
+        return data
+
+    @field_validator("detectors", mode="before")
+    @classmethod
+    def _registered(cls, value: Any) -> Any:
+        if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+            return value
+        return tuple(_detector_config(entry, f"detectors.{i}") for i, entry in enumerate(value))
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> MonitorConfig:
+        names = [d.detector_name for d in self.detectors]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(f"detector names must be unique, {twice[0]!r} appears twice: give each a name")
+        return self
+
+    @property
+    def count(self) -> CountRegressionConfig:
+        """The first count-regression detector (a disabled default if there is none)."""
+        return next(
+            (d for d in self.detectors if isinstance(d, CountRegressionConfig)),
+            CountRegressionConfig(enabled=False),
+        )
+
+    @property
+    def stagnation(self) -> TrajectoryStagnationConfig:
+        """The first trajectory-stagnation detector (a disabled default if there is none)."""
+        return next(
+            (d for d in self.detectors if isinstance(d, TrajectoryStagnationConfig)),
+            TrajectoryStagnationConfig(enabled=False),
+        )
+
+    def detector(self, name: str) -> DetectorConfig:
+        """The detector called ``name`` (its ``name``, else its type).
+
+        Raises:
+            KeyError: no detector has that name; the message lists the names.
+        """
+        for entry in self.detectors:
+            if entry.detector_name == name:
+                return entry
+        names = ", ".join(d.detector_name for d in self.detectors) or "none"
+        raise KeyError(f"no detector named {name!r}; detectors: {names}")
+
+    def with_detectors(self, detectors: Any) -> MonitorConfig:
+        """A copy with another detector list (configs or their dicts); everything else kept."""
+        return MonitorConfig.model_validate(  # type: ignore[no-any-return]
+            {**self.model_dump(exclude={"detectors"}), "detectors": list(detectors)}
+        )
 
     @classmethod
     def preset(cls, name: str) -> MonitorConfig:

@@ -7,14 +7,7 @@ from typing import Any, Literal, NamedTuple
 
 from progress_monitor.actions import ActionDecoder
 from progress_monitor.config import MonitorConfig
-from progress_monitor.detectors import (
-    AllOf,
-    Anomaly,
-    AnyOf,
-    CountRegression,
-    Detector,
-    TrajectoryStagnation,
-)
+from progress_monitor.detectors import AllOf, Anomaly, AnyOf, Detector
 from progress_monitor.errors import StateError
 from progress_monitor.parser import parse_for_monitor
 from progress_monitor.plan import Plan
@@ -112,14 +105,8 @@ class Decision(NamedTuple):
 
 
 def build_detector(config: MonitorConfig) -> AnyOf | AllOf:
-    """The detector a config describes: count regression and trajectory stagnation, combined."""
-    c, s = config.count, config.stagnation
-    children = (
-        CountRegression(
-            c.window, confirm=c.confirm, rise=c.rise, drop=c.drop, on_missing=c.on_missing, enabled=c.enabled
-        ),
-        TrajectoryStagnation(s.window, tolerance=s.tolerance, on_missing=s.on_missing, enabled=s.enabled),
-    )
+    """The detector a config describes: each of ``config.detectors`` built, combined by ``combine``."""
+    children = tuple(entry.build() for entry in config.detectors)
     return AnyOf(*children, name="any") if config.combine == "any" else AllOf(*children, name="all")
 
 

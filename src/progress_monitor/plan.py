@@ -127,6 +127,10 @@ class Plan:
         depth: depth perception codes in ``[0, 127]``, or ``None`` if absent.
         actions: the action chunk, one row of floats per action, or ``None`` if absent.
         problems: what a lenient parse could not read (empty for a complete answer); not compared.
+        count_confidence: the probability in ``[0, 1]`` the policy gave the count it wrote (the
+            softmax probability of the count token), or ``None``. It is not part of the answer
+            text: the parser never sets it, ``format_plan`` never writes it, and plans are
+            compared without it. Attach it with ``dataclasses.replace(plan, count_confidence=p)``.
 
     Example:
         >>> plan = Plan(count=1, subtasks=(Subtask("open the drawer", Point(10, 20)),),
@@ -141,6 +145,7 @@ class Plan:
     depth: tuple[int, ...] | None = None
     actions: tuple[tuple[float, ...], ...] | None = None
     problems: tuple[str, ...] = field(default=(), compare=False)
+    count_confidence: float | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if self.count is not None:
@@ -176,6 +181,8 @@ class Plan:
         if self.actions is not None:
             object.__setattr__(self, "actions", _action_rows(self.actions))
         object.__setattr__(self, "problems", tuple(self.problems))
+        if self.count_confidence is not None:
+            object.__setattr__(self, "count_confidence", _probability(self.count_confidence))
 
     @property
     def present(self) -> frozenset[str]:
@@ -188,7 +195,10 @@ class Plan:
         return self.subtasks[0].point if self.subtasks else None
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict (lists, ints, floats, strings, ``None``); :meth:`from_dict` inverts it."""
+        """A JSON-ready dict (lists, ints, floats, strings, ``None``); :meth:`from_dict` inverts it.
+
+        ``count_confidence`` is a key only when it is set, so plans without it keep their old form.
+        """
         return {
             "count": self.count,
             "subtasks": None
@@ -198,6 +208,7 @@ class Plan:
             "depth": None if self.depth is None else list(self.depth),
             "actions": None if self.actions is None else [list(row) for row in self.actions],
             "problems": list(self.problems),
+            **({} if self.count_confidence is None else {"count_confidence": self.count_confidence}),
         }
 
     @classmethod
@@ -205,7 +216,7 @@ class Plan:
         """Build a plan from :meth:`to_dict` output; raises :class:`PlanError` on bad values."""
         if not isinstance(data, Mapping):
             raise PlanError(f"a plan dict must be a mapping, actual value: {data!r}")
-        unknown = set(data) - {*PLAN_FIELDS, "problems"}
+        unknown = set(data) - {*PLAN_FIELDS, "problems", "count_confidence"}
         if unknown:
             raise PlanError(f"unknown plan fields: {sorted(unknown)}")
         subtasks = data.get("subtasks")
@@ -220,9 +231,18 @@ class Plan:
                 depth=data.get("depth"),
                 actions=data.get("actions"),
                 problems=tuple(data.get("problems", ())),
+                count_confidence=data.get("count_confidence"),
             )
         except (TypeError, KeyError, AttributeError) as err:
             raise PlanError(f"malformed plan dict: {err}") from None
+
+
+def _probability(value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise PlanError(f"count_confidence must be a number in [0, 1] or None, actual value: {value!r}")
+    if not (math.isfinite(value) and 0 <= value <= 1):
+        raise PlanError(f"count_confidence must be in [0, 1], actual value: {value!r}")
+    return float(value)
 
 
 def _action_rows(rows: Iterable[Iterable[float]]) -> tuple[tuple[float, ...], ...]:

@@ -19,8 +19,10 @@ __all__ = ["PRESETS", "preset_config"]
 def _paper() -> MonitorConfig:
     """The SPR paper: count window 4 and trajectory window 8 (exact), rewind for 3 queries."""
     return MonitorConfig(
-        count=CountRegressionConfig(window=4, confirm=2, rise=1, drop=None),
-        stagnation=TrajectoryStagnationConfig(window=8, tolerance=0.0),
+        detectors=(
+            CountRegressionConfig(window=4, confirm=2, rise=1, drop=None),
+            TrajectoryStagnationConfig(window=8, tolerance=0.0),
+        ),
         rewind=RewindConfig(steps=3),
         combine="any",
         parse="lenient",
@@ -32,8 +34,10 @@ def _sprvla() -> MonitorConfig:
     the 3rd and 4th newest readings), no stagnation check, unparseable queries skipped. Each field
     is read on its own, as the public parser does: a flawed trajectory leaves the count readable."""
     return MonitorConfig(
-        count=CountRegressionConfig(window=4, confirm=2, rise=1, drop=2, on_missing="skip"),
-        stagnation=TrajectoryStagnationConfig(enabled=False),
+        detectors=(
+            CountRegressionConfig(window=4, confirm=2, rise=1, drop=2, on_missing="skip"),
+            TrajectoryStagnationConfig(enabled=False),
+        ),
         rewind=RewindConfig(steps=3, cooldown=0, max_rewinds=None),
         combine="any",
         parse="lenient",

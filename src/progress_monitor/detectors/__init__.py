@@ -3,22 +3,54 @@
 from progress_monitor.detectors.base import MISSING_POLICIES, Anomaly, Detector, MissingPolicy
 from progress_monitor.detectors.checker import DetectorCheckError, check_detector, probe_sequences
 from progress_monitor.detectors.combinators import AllOf, AnyOf
-from progress_monitor.detectors.count_regression import CountRegression
-from progress_monitor.detectors.stagnation import TrajectoryStagnation, trajectory_spread
+from progress_monitor.detectors.confidence import CountConfidence, CountConfidenceConfig
+from progress_monitor.detectors.count_regression import CountRegression, CountRegressionConfig
+from progress_monitor.detectors.debounced import DebouncedCountRegression, DebouncedCountRegressionConfig
+from progress_monitor.detectors.registry import (
+    DETECTORS,
+    UnknownDetectorError,
+    detector_type,
+    register_detector,
+)
+from progress_monitor.detectors.spec import Axis, DetectorConfig
+from progress_monitor.detectors.stagnation import (
+    TrajectoryStagnation,
+    TrajectoryStagnationConfig,
+    trajectory_spread,
+)
+from progress_monitor.detectors.stall import ProgressStall, ProgressStallConfig, StallRecorder
+from progress_monitor.detectors.time_budget import TimeBudget, TimeBudgetConfig
 from progress_monitor.detectors.window import WindowDetector
 
 __all__ = [
+    "DETECTORS",
     "MISSING_POLICIES",
     "AllOf",
     "Anomaly",
     "AnyOf",
+    "Axis",
+    "CountConfidence",
+    "CountConfidenceConfig",
     "CountRegression",
+    "CountRegressionConfig",
+    "DebouncedCountRegression",
+    "DebouncedCountRegressionConfig",
     "Detector",
     "DetectorCheckError",
+    "DetectorConfig",
     "MissingPolicy",
+    "ProgressStall",
+    "ProgressStallConfig",
+    "StallRecorder",
+    "TimeBudget",
+    "TimeBudgetConfig",
     "TrajectoryStagnation",
+    "TrajectoryStagnationConfig",
+    "UnknownDetectorError",
     "WindowDetector",
     "check_detector",
+    "detector_type",
     "probe_sequences",
+    "register_detector",
     "trajectory_spread",
 ]

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import copy
+import json
 from collections.abc import Sequence
+from typing import Any
 
 from progress_monitor.detectors.base import Anomaly, Detector
 from progress_monitor.errors import ProgressMonitorError
@@ -18,7 +20,8 @@ class DetectorCheckError(ProgressMonitorError, AssertionError):
 
 def probe_sequences() -> dict[str, tuple[Plan | None, ...]]:
     """Query sequences that exercise a detector: rising and falling counts, a frozen plan,
-    a moving plan, gaps (``None``) and plans with fields missing."""
+    a moving plan, gaps (``None``), plans with fields missing, a count stuck for 40 queries and a
+    falling count confidence."""
     moving = tuple(
         Plan(count=2, trajectory=(Point(10 + 7 * i, 20), Point(100, 100 + 3 * i))) for i in range(12)
     )
@@ -30,18 +33,25 @@ def probe_sequences() -> dict[str, tuple[Plan | None, ...]]:
     rising = tuple(Plan(count=c, trajectory=(Point(c, c),)) for c in (1, 1, 2, 2, 3, 3, 3, 4, 4))
     falling = tuple(Plan(count=c) for c in (6, 5, 5, 4, 2, 1, 1, 0))
     gappy: tuple[Plan | None, ...] = (frozen, None, frozen, Plan(), frozen, None, *(frozen,) * 8)
+    stuck = tuple(Plan(count=1, trajectory=(Point(5 * (i % 40), 9),)) for i in range(40))
+    confidences = (0.9, 0.8, 0.4, 0.3, 0.2, None, 0.1, 0.6, 0.1, 0.05, 0.02)
+    unsure = tuple(Plan(count=2 - (i > 6), count_confidence=p) for i, p in enumerate(confidences))
     return {
         "moving": moving,
         "frozen": (frozen,) * 12,
         "rising": rising,
         "falling": falling,
         "gappy": gappy,
+        "stuck": stuck,
+        "unsure": unsure,
     }
 
 
-def _run(detector: Detector, plans: Sequence[Plan | None], where: str) -> list[Anomaly | None]:
+def _run(
+    detector: Detector, plans: Sequence[Plan | None], where: str, start: int = 0
+) -> list[Anomaly | None]:
     results: list[Anomaly | None] = []
-    for step, plan in enumerate(plans):
+    for step, plan in enumerate(plans, start):
         try:
             result = detector.update(step, plan)
         except Exception as err:  # the checker reports any failure of user code
@@ -69,6 +79,14 @@ def check_detector(detector: Detector, sequences: dict[str, Sequence[Plan | None
     probe sequence (including ``None`` plans and plans with absent fields) and returns ``Anomaly``
     or ``None`` with the query's step; replaying a sequence after ``reset()`` gives exactly the
     results of a fresh copy (so ``reset`` clears all state and decisions are deterministic).
+
+    The optional members the monitor and the combinators use are checked when present:
+
+    - ``enabled`` is a bool; with ``enabled = False`` the detector never fires and records
+      nothing (enabled again, it decides as a fresh copy);
+    - ``state_dict()`` and ``load_state_dict(state)`` come together; the state survives JSON,
+      and a fresh copy loaded with the state saved halfway through a sequence decides the rest
+      exactly as the detector that saved it.
 
     Args:
         detector: the detector to check; it is reset afterwards.
@@ -106,3 +124,54 @@ def check_detector(detector: Detector, sequences: dict[str, Sequence[Plan | None
         if again != expected:
             raise DetectorCheckError(f"sequence {name!r}: replay is not deterministic")
         detector.reset()
+        if hasattr(pristine, "enabled"):
+            _check_enabled(pristine, name, cases[name], cases[names[(i + 1) % len(names)]], expected)
+        if hasattr(pristine, "state_dict") or hasattr(pristine, "load_state_dict"):
+            _check_state(pristine, name, cases[name], expected)
+
+
+def _check_enabled(
+    pristine: Any, name: str, plans: Sequence[Plan | None], other: Sequence[Plan | None], expected: list[Any]
+) -> None:
+    if not isinstance(pristine.enabled, bool):
+        raise DetectorCheckError(f"enabled must be a bool, actual value: {pristine.enabled!r}")
+    if not pristine.enabled:
+        return
+    off = copy.deepcopy(pristine)
+    try:
+        off.enabled = False
+    except AttributeError as err:
+        raise DetectorCheckError(f"enabled must be assignable: {err!r}") from err
+    fired = [a for a in _run(off, other, f"sequence {name!r} disabled") if a is not None]
+    if fired:
+        raise DetectorCheckError(f"a disabled detector must never fire, but it returned {fired[0]!r}")
+    off.enabled = True
+    if _run(off, plans, f"sequence {name!r} enabled again") != expected:
+        raise DetectorCheckError(
+            f"sequence {name!r}: a disabled detector must record nothing, but enabled again it "
+            "decides differently from a fresh copy"
+        )
+
+
+def _check_state(pristine: Any, name: str, plans: Sequence[Plan | None], expected: list[Any]) -> None:
+    save, load = getattr(pristine, "state_dict", None), getattr(pristine, "load_state_dict", None)
+    if not (callable(save) and callable(load)):
+        raise DetectorCheckError("state_dict() and load_state_dict(state) must both be defined, or neither")
+    cut = len(plans) // 2
+    first = copy.deepcopy(pristine)
+    _run(first, plans[:cut], f"sequence {name!r} before saving")
+    try:
+        state = json.loads(json.dumps(first.state_dict()))
+    except (TypeError, ValueError) as err:
+        raise DetectorCheckError(f"sequence {name!r}: state_dict() must return JSON data: {err!r}") from err
+    second = copy.deepcopy(pristine)
+    try:
+        second.load_state_dict(state)
+    except Exception as err:  # the checker reports any failure of user code
+        raise DetectorCheckError(f"sequence {name!r}: load_state_dict() raised {err!r}") from err
+    rest = _run(second, plans[cut:], f"sequence {name!r} after load_state_dict()", start=cut)
+    if rest != expected[cut:]:
+        raise DetectorCheckError(
+            f"sequence {name!r}: after a state round trip at query {cut} the decisions differ: "
+            f"{rest} != {expected[cut:]}"
+        )

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar, Literal
+
+from pydantic import Field, model_validator
 
 from progress_monitor.detectors.base import Anomaly, MissingPolicy, check_int
+from progress_monitor.detectors.spec import Axis, DetectorConfig
 from progress_monitor.detectors.window import WindowDetector
 from progress_monitor.errors import ConfigError
 from progress_monitor.plan import Plan
 
-__all__ = ["CountRegression"]
+__all__ = ["CountRegression", "CountRegressionConfig", "CountRuleConfig"]
 
 
 class CountRegression(WindowDetector[int]):
@@ -99,3 +102,58 @@ class CountRegression(WindowDetector[int]):
             f"drop={self.drop}, on_missing={self.on_missing!r}, enabled={self.enabled}, "
             f"name={self.name!r})"
         )
+
+
+class CountRuleConfig(DetectorConfig):
+    """The count-regression rule's settings, shared by :class:`CountRegressionConfig` and the
+    debounced variant."""
+
+    window: int = Field(4, ge=2, le=1000, description="counts kept")
+    confirm: int = Field(2, ge=1, description="recent readings that must all show the change")
+    rise: int = Field(1, ge=1, description="increase that counts as a regression")
+    drop: int | None = Field(None, ge=1, description="decrease that also fires; None to ignore")
+    on_missing: MissingPolicy = "skip"
+
+    @model_validator(mode="after")
+    def _window_holds_confirm(self) -> CountRuleConfig:
+        if self.window < self.confirm + 1:
+            raise ValueError(f"window ({self.window}) must be >= confirm + 1 ({self.confirm + 1})")
+        return self
+
+    def rule(self) -> dict[str, Any]:
+        """The keyword arguments of the rule, for ``build()``."""
+        return {
+            "confirm": self.confirm,
+            "rise": self.rise,
+            "drop": self.drop,
+            "on_missing": self.on_missing,
+            "enabled": self.enabled,
+            "name": self.detector_name,
+        }
+
+
+class CountRegressionConfig(CountRuleConfig):
+    """Settings of :class:`CountRegression` (see its docs for the rule).
+
+    Example:
+        >>> CountRegressionConfig(window=6).build()  # doctest: +NORMALIZE_WHITESPACE
+        CountRegression(window=6, confirm=2, rise=1, drop=None, on_missing='skip', enabled=True,
+                        name='count_regression')
+    """
+
+    type: Literal["count_regression"] = "count_regression"
+
+    label: ClassVar[str] = "count"
+    calibration: ClassVar[dict[str, Axis]] = {
+        "window": Axis((3, 4, 5, 6, 8), "high"),
+        "confirm": Axis((2,), "split"),
+    }
+
+    def build(self) -> CountRegression:
+        """The detector."""
+        return CountRegression(self.window, **self.rule())
+
+    def regression_latency(self) -> tuple[int, int]:
+        """After ``window`` equal counts, a rise of ``rise`` that stays fires at its ``confirm``-th
+        reading."""
+        return self.window, self.confirm

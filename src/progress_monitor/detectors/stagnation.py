@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar, Literal
+
+from pydantic import Field, field_validator
 
 from progress_monitor.detectors.base import Anomaly, MissingPolicy
+from progress_monitor.detectors.spec import Axis, DetectorConfig
 from progress_monitor.detectors.window import WindowDetector
 from progress_monitor.errors import ConfigError
 from progress_monitor.plan import Plan, Point
 
-__all__ = ["TrajectoryStagnation", "trajectory_spread"]
+__all__ = ["TrajectoryStagnation", "TrajectoryStagnationConfig", "trajectory_spread"]
 
 Trajectory = tuple[Point, ...]
 
@@ -114,4 +117,41 @@ class TrajectoryStagnation(WindowDetector[Trajectory]):
         return (
             f"TrajectoryStagnation(window={self.window}, tolerance={self.tolerance:g}, "
             f"on_missing={self.on_missing!r}, enabled={self.enabled}, name={self.name!r})"
+        )
+
+
+class TrajectoryStagnationConfig(DetectorConfig):
+    """Settings of :class:`TrajectoryStagnation`.
+
+    Example:
+        >>> TrajectoryStagnationConfig(tolerance=2).build().tolerance
+        2.0
+    """
+
+    type: Literal["trajectory_stagnation"] = "trajectory_stagnation"
+    window: int = Field(8, ge=2, le=1000, description="trajectories that must agree")
+    tolerance: float = Field(0.0, ge=0.0, description="pixels still counted as unchanged")
+    on_missing: MissingPolicy = "skip"
+
+    label: ClassVar[str] = "stagnation"
+    calibration: ClassVar[dict[str, Axis]] = {
+        "window": Axis((4, 6, 8, 10, 12, 16), "high"),
+        "tolerance": Axis((0.0, 1.0, 2.0, 4.0, 8.0), "low"),
+    }
+
+    @field_validator("tolerance")
+    @classmethod
+    def _finite(cls, value: float) -> float:
+        if not math.isfinite(value):
+            raise ValueError("tolerance must be finite")
+        return value
+
+    def build(self) -> TrajectoryStagnation:
+        """The detector."""
+        return TrajectoryStagnation(
+            self.window,
+            tolerance=self.tolerance,
+            on_missing=self.on_missing,
+            enabled=self.enabled,
+            name=self.detector_name,
         )

@@ -20,13 +20,16 @@ class WindowDetector(ABC, Generic[T]):
 
     Subclasses say which value a plan gives (:meth:`read`, ``None`` when absent) and when the
     window is anomalous (:meth:`judge`); this class handles ``enabled``, the missing-reading
-    policy, ``reset`` and saving state.
+    policy, ``reset`` and saving state. Readings are saved as they are; a detector whose readings
+    are not plain JSON data overrides :meth:`encode` and :meth:`decode`.
     """
 
     __slots__ = ("_history", "enabled", "name", "on_missing", "window")
 
-    def __init__(self, window: int, *, on_missing: MissingPolicy, enabled: bool, name: str) -> None:
-        self.window = check_int("window", window, 2)
+    def __init__(
+        self, window: int, *, on_missing: MissingPolicy, enabled: bool, name: str, minimum: int = 2
+    ) -> None:
+        self.window = check_int("window", window, minimum)
         self.on_missing = check_missing_policy(on_missing)
         self.enabled = bool(enabled)
         self.name = name
@@ -56,18 +59,22 @@ class WindowDetector(ABC, Generic[T]):
         value = None if plan is None else self.read(plan)
         if value is None:
             if self.on_missing == "reset":
-                self._history.clear()
+                self.reset()
             return None
-        self._history.record(step, value)
+        self.record(step, value)
         return self.judge(step)
 
+    def record(self, step: int, value: T) -> None:
+        """Add a reading to the history (a detector that filters readings overrides this)."""
+        self._history.record(step, value)
+
     def encode(self, value: T) -> Any:
-        """A reading as plain JSON data (for :meth:`state_dict`)."""
+        """A reading as plain JSON data (for :meth:`state_dict`); the identity by default."""
         return value
 
-    @abstractmethod
     def decode(self, data: Any) -> T:
         """Inverse of :meth:`encode`; raises ``TypeError``/``ValueError`` on bad data."""
+        return data  # type: ignore[no-any-return]
 
     def state_dict(self) -> dict[str, Any]:
         """The history as plain data, for :meth:`load_state_dict`."""

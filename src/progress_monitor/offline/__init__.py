@@ -9,9 +9,11 @@ from progress_monitor.offline.calibrate import (
     CalibrationGrid,
     CalibrationResult,
     ChainPick,
+    DetectorCalibration,
     allowed_false_alarms,
     build_chains,
     calibrate,
+    has_rewinds,
     split_of,
 )
 from progress_monitor.offline.logs import (
@@ -42,6 +44,7 @@ __all__ = [
     "CalibrationResult",
     "ChainPick",
     "DetectionMetrics",
+    "DetectorCalibration",
     "Episode",
     "EpisodeReplay",
     "Firing",
@@ -57,6 +60,7 @@ __all__ = [
     "calibrate",
     "detect_format",
     "expand_sources",
+    "has_rewinds",
     "iter_episodes",
     "markdown_table",
     "read_plan",

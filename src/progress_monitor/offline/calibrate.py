@@ -1,19 +1,23 @@
 """Calibration: pick detector parameters whose false-alarm rate on successes is at most ``alpha``.
 
-The method (stated with its assumptions in ``docs/detectors.md``) is split-conformal over a
-fixed, ordered family of configurations:
+The method (stated with its assumptions in ``docs/detectors.md``) is split-conformal, one
+detector at a time, with the budget split across detectors (Bonferroni):
 
-1. The grid is turned, before any data is seen, into *chains*: one per count ``confirm`` value
-   (the only parameter under which firing is not monotone). Each chain starts at the most
-   conservative corner (largest windows, smallest tolerance) and relaxes one parameter a notch at
-   a time, round robin, down to the least conservative corner.
+1. Every enabled detector ``d`` of the base configuration (``D`` of them) gets ``alpha / D``.
+   Its family is fixed before any data is seen: chains of its own parameters
+   (:meth:`~progress_monitor.detectors.DetectorConfig.calibration_chains`), most conservative
+   first, along which firing is monotone; its budget is split again over its ``J_d`` chains. A
+   *fitted* detector (:class:`~progress_monitor.ProgressStallConfig`) builds its one chain from a
+   seeded *profile* part of the calibration successes, which its conformal step then leaves out.
 2. Every labelled episode is assigned to the calibration or the test split by a seeded hash of its
    id (``holdout`` is the test fraction), independently of its content and of the log order.
 3. For a calibration success ``i`` and chain ``j`` the *score* ``s_ij`` is the position of the
    first configuration of the chain that fires on it (``inf`` if none does). With ``n``
-   calibration successes, ``J`` chains and ``a = alpha / J``, chain ``j`` keeps the least
-   conservative position ``k`` with ``#{i : s_ij <= k} <= floor(a * (n + 1)) - 1``.
-4. Among the chains' picks, the one with the highest detection rate on calibration failures wins.
+   calibration successes and budget ``b`` the chain keeps the least conservative position ``k``
+   with ``#{i : s_ij <= k} <= floor(b * (n + 1)) - 1``.
+4. Each detector keeps its chain pick with the highest detection rate on calibration failures;
+   a detector whose pick detects no calibration failure is dropped (that only lowers false alarms).
+   The result is the base configuration with the kept detectors, combined by ``any``.
 
 Guarantee: for a new successful rollout exchangeable with the calibration successes,
 ``P(the chosen configuration fires on it) <= alpha`` (over the draw of both).
@@ -21,27 +25,46 @@ Guarantee: for a new successful rollout exchangeable with the calibration succes
 
 from __future__ import annotations
 
-import hashlib
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from progress_monitor.config import MonitorConfig
+from progress_monitor.detectors.spec import DetectorConfig
 from progress_monitor.errors import ConfigError
+from progress_monitor.offline.calibration_picks import (
+    ChainPick,
+    DetectorCalibration,
+    allowed_false_alarms,
+    first_of,
+    pick_chain,
+    power_key,
+    rows_metrics,
+    split_of,
+)
 from progress_monitor.offline.logs import Episode
-from progress_monitor.offline.metrics import DetectionMetrics, MetricsAccumulator
+from progress_monitor.offline.metrics import DetectionMetrics
 from progress_monitor.offline.replay import replay_episode
 
 __all__ = [
     "CalibrationGrid",
     "CalibrationResult",
     "ChainPick",
+    "DetectorCalibration",
     "allowed_false_alarms",
     "build_chains",
     "calibrate",
+    "has_rewinds",
     "split_of",
 ]
+
+_LEGACY_GRID = {
+    "count_windows": ("count_regression", "window", 2),
+    "count_confirms": ("count_regression", "confirm", 1),
+    "stagnation_windows": ("trajectory_stagnation", "window", 2),
+    "stagnation_tolerances": ("trajectory_stagnation", "tolerance", 0),
+}
 
 
 def _values(name: str, values: Sequence[Any], minimum: float) -> tuple[Any, ...]:
@@ -56,113 +79,89 @@ def _values(name: str, values: Sequence[Any], minimum: float) -> tuple[Any, ...]
 
 @dataclass(frozen=True, slots=True)
 class CalibrationGrid:
-    """The parameter values searched. Each list is ordered by the search itself.
+    """The parameter values searched, per detector; each detector's own defaults otherwise.
+
+    ``values`` maps a detector (its name, else its type) to ``parameter -> values``. The four
+    keyword fields are shortcuts for the count-regression and trajectory-stagnation parameters.
 
     Example:
-        >>> grid = CalibrationGrid(count_windows=(3, 4), count_confirms=(2,),
-        ...                        stagnation_windows=(6, 8), stagnation_tolerances=(0, 2))
-        >>> [(c.count.window, c.stagnation.window, c.stagnation.tolerance)
-        ...  for c in build_chains(grid, MonitorConfig())[0]]
-        [(4, 8, 0.0), (3, 8, 0.0), (3, 6, 0.0), (3, 6, 2.0)]
+        >>> grid = CalibrationGrid({"trajectory_stagnation": {"window": (6, 8), "tolerance": (0, 2)}})
+        >>> (chain,) = build_chains(grid, MonitorConfig())["trajectory_stagnation"]
+        >>> [(c.window, c.tolerance) for c in chain]
+        [(8, 0.0), (6, 0.0), (6, 2.0)]
     """
 
-    count_windows: tuple[int, ...] = (3, 4, 5, 6, 8)
-    count_confirms: tuple[int, ...] = (2,)
-    stagnation_windows: tuple[int, ...] = (4, 6, 8, 10, 12, 16)
-    stagnation_tolerances: tuple[float, ...] = (0.0, 1.0, 2.0, 4.0, 8.0)
+    values: Mapping[str, Mapping[str, tuple[Any, ...]]] = field(default_factory=dict)
+    count_windows: tuple[int, ...] | None = None
+    count_confirms: tuple[int, ...] | None = None
+    stagnation_windows: tuple[int, ...] | None = None
+    stagnation_tolerances: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "count_windows", _values("count_windows", self.count_windows, 2))
-        object.__setattr__(self, "count_confirms", _values("count_confirms", self.count_confirms, 1))
+        values = {k: dict(v) for k, v in self.values.items()}
+        for name, (detector, parameter, minimum) in _LEGACY_GRID.items():
+            given = getattr(self, name)
+            if given is not None:
+                checked = _values(name, given, minimum)
+                object.__setattr__(self, name, checked)
+                values.setdefault(detector, {})[parameter] = checked
+        for detector, params in values.items():
+            for parameter, vals in params.items():
+                if not tuple(vals):
+                    raise ConfigError(f"{detector}.{parameter}", vals, "must hold at least one value")
         object.__setattr__(
-            self, "stagnation_windows", _values("stagnation_windows", self.stagnation_windows, 2)
+            self, "values", {k: {p: tuple(v) for p, v in d.items()} for k, d in values.items()}
         )
-        tolerances = _values("stagnation_tolerances", self.stagnation_tolerances, 0)
-        object.__setattr__(self, "stagnation_tolerances", tuple(float(t) for t in tolerances))
+
+    @classmethod
+    def parse(cls, items: Sequence[str]) -> CalibrationGrid:
+        """A grid from ``DETECTOR.PARAM=v1,v2,...`` items (the ``--grid`` option).
+
+        Raises:
+            ConfigError: an item is malformed.
+        """
+        values: dict[str, dict[str, tuple[Any, ...]]] = {}
+        for item in items:
+            key, sep, text = item.partition("=")
+            detector, dot, parameter = key.strip().rpartition(".")
+            if not (sep and dot and detector and parameter and text.strip()):
+                raise ConfigError("grid", item, "expected DETECTOR.PARAM=v1,v2,...")
+            try:
+                parsed = tuple(_number(v) for v in text.split(","))
+            except ValueError:
+                raise ConfigError("grid", item, "values must be comma-separated numbers") from None
+            values.setdefault(detector, {})[parameter] = parsed
+        return cls(values)
+
+    def for_detector(self, config: DetectorConfig) -> dict[str, tuple[Any, ...]]:
+        """The values given for ``config`` (by its type, overridden by its name)."""
+        return {**self.values.get(config.type, {}), **self.values.get(config.detector_name, {})}
 
 
-def build_chains(grid: CalibrationGrid, base: MonitorConfig) -> list[tuple[MonitorConfig, ...]]:
-    """The ordered chains of configurations searched, most conservative first (see the module).
+def _number(text: str) -> int | float:
+    value = float(text)
+    return int(value) if value.is_integer() and "." not in text and "e" not in text.lower() else value
 
-    Only the detectors enabled in ``base`` are varied; everything else is kept from ``base``.
+
+def build_chains(grid: CalibrationGrid, base: MonitorConfig) -> dict[str, list[tuple[DetectorConfig, ...]]]:
+    """Each enabled, not fitted detector of ``base`` -> its chains (see the module docs).
 
     Raises:
-        ConfigError: a ``confirm`` value leaves no valid count window.
+        ConfigError: a grid value leaves a parameter with no valid value.
     """
-    count_on, stag_on = base.count.enabled, base.stagnation.enabled
-    confirms = sorted(set(grid.count_confirms)) if count_on else [base.count.confirm]
-    chains = []
-    for confirm in confirms:
-        windows = sorted({w for w in grid.count_windows if w >= confirm + 1}, reverse=True)
-        if count_on and not windows:
-            raise ConfigError(
-                "count_windows", grid.count_windows, f"no window >= confirm + 1 = {confirm + 1}"
-            )
-        dims: list[tuple[str, list[Any]]] = []
-        if count_on:
-            dims.append(("count.window", windows))
-        if stag_on:
-            dims.append(("stagnation.window", sorted(set(grid.stagnation_windows), reverse=True)))
-            dims.append(("stagnation.tolerance", sorted(set(grid.stagnation_tolerances))))
-        position = [0] * len(dims)
-        chain = [_config(base, confirm, dims, position)]
-        while any(p < len(values) - 1 for p, (_, values) in zip(position, dims, strict=True)):
-            for d, (_, values) in enumerate(dims):
-                if position[d] < len(values) - 1:
-                    position[d] += 1
-                    chain.append(_config(base, confirm, dims, position))
-        chains.append(tuple(chain))
-    return chains
+    return {
+        d.detector_name: d.calibration_chains(grid.for_detector(d))
+        for d in base.detectors
+        if d.enabled and not d.fitted
+    }
 
 
-def _config(
-    base: MonitorConfig, confirm: int, dims: list[tuple[str, list[Any]]], position: list[int]
-) -> MonitorConfig:
-    data = base.model_dump()
-    data["count"]["confirm"] = confirm
-    for (name, values), p in zip(dims, position, strict=True):
-        section, key = name.split(".")
-        data[section][key] = values[p]
-    return MonitorConfig.model_validate(data)  # type: ignore[no-any-return]
-
-
-def allowed_false_alarms(alpha: float, n: int) -> int:
-    """``floor(alpha * (n + 1)) - 1``: false alarms allowed on ``n`` calibration successes (-1: none fits).
-
-    Example:
-        >>> allowed_false_alarms(0.1, 19), allowed_false_alarms(0.1, 8), allowed_false_alarms(0.1, 9)
-        (1, -1, 0)
-    """
-    return math.floor(alpha * (n + 1) + 1e-12) - 1
-
-
-def split_of(episode_id: str, seed: int, holdout: float) -> str:
-    """``"test"`` or ``"calibration"``: a seeded hash of the id, so the split ignores content and order."""
-    digest = hashlib.sha256(f"{seed}:{episode_id}".encode()).digest()
-    return "test" if int.from_bytes(digest[:8], "big") / 2**64 < holdout else "calibration"
-
-
-@dataclass(frozen=True, slots=True)
-class ChainPick:
-    """What calibration chose on one chain.
-
-    Attributes:
-        chain: the chain's index.
-        budget: its share of alpha (``alpha / chains``).
-        allowed: false alarms allowed on the calibration successes.
-        position: the chosen position in the chain (``None``: none fits the budget).
-        config: the chosen configuration (``None``: none fits).
-        calibration_false_alarms: calibration successes whose score is <= the chosen position.
-        calibration: metrics of the chosen configuration on the calibration split.
-    """
-
-    chain: int
-    budget: float
-    allowed: int
-    position: int | None
-    config: MonitorConfig | None
-    calibration_false_alarms: int
-    calibration: DetectionMetrics | None
+def has_rewinds(episode: Episode) -> bool:
+    """Whether the recording monitor rewound in ``episode`` (answers under a rewind, or a start)."""
+    return any(
+        q.rewinding or bool(q.decision is not None and q.decision.get("rewind_started"))
+        for q in episode.queries
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -173,60 +172,57 @@ class CalibrationResult:
         alpha: the false-alarm level asked for.
         seed: the split seed.
         holdout: the test fraction.
-        chains: every chain, as searched.
-        picks: what each chain chose.
-        chosen: the winning pick, or ``None`` if no configuration fits the budget.
-        test: metrics of the chosen configuration on the test split (``None`` without a choice).
+        detectors: what calibration did for each detector of the base.
+        config: the chosen configuration (``None``: no detector fits its budget).
+        calibration: metrics of ``config`` on the calibration split.
+        test: metrics of ``config`` on the test split (``None`` without a choice).
         calibration_successes: ``n``.
         unlabelled: episodes skipped for want of a label.
+        rewound: labelled episodes in which the recording monitor rewound (see the notes).
+        notes: what the numbers cannot say by themselves.
     """
 
     alpha: float
     seed: int
     holdout: float
-    chains: tuple[tuple[MonitorConfig, ...], ...]
-    picks: tuple[ChainPick, ...]
-    chosen: ChainPick | None
+    detectors: tuple[DetectorCalibration, ...]
+    config: MonitorConfig | None
+    calibration: DetectionMetrics | None
     test: DetectionMetrics | None
     calibration_successes: int
     unlabelled: int
-    notes: tuple[str, ...] = field(default=())
+    rewound: int = 0
+    notes: tuple[str, ...] = ()
 
     @property
-    def config(self) -> MonitorConfig | None:
-        """The chosen configuration, or ``None``."""
-        return None if self.chosen is None else self.chosen.config
+    def chosen(self) -> tuple[DetectorCalibration, ...]:
+        """The detectors kept in :attr:`config`."""
+        return tuple(d for d in self.detectors if d.included)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready summary."""
-
-        def pick(p: ChainPick) -> dict[str, Any]:
-            return {
-                "chain": p.chain,
-                "budget": p.budget,
-                "allowed_false_alarms": p.allowed,
-                "position": p.position,
-                "calibration_false_alarms": p.calibration_false_alarms,
-                "config": None if p.config is None else p.config.model_dump(mode="json"),
-                "calibration": None if p.calibration is None else p.calibration.to_dict(),
-            }
-
         return {
             "alpha": self.alpha,
             "seed": self.seed,
             "holdout": self.holdout,
             "calibration_successes": self.calibration_successes,
             "unlabelled": self.unlabelled,
-            "chain_lengths": [len(c) for c in self.chains],
-            "picks": [pick(p) for p in self.picks],
-            "chosen": None if self.chosen is None else pick(self.chosen),
+            "rewound": self.rewound,
+            "detectors": [d.to_dict() for d in self.detectors],
+            "chosen": None
+            if self.config is None
+            else {
+                "config": self.config.model_dump(mode="json"),
+                "detectors": [d.name for d in self.chosen],
+                "calibration": None if self.calibration is None else self.calibration.to_dict(),
+            },
             "test": None if self.test is None else self.test.to_dict(),
             "notes": list(self.notes),
         }
 
 
-# Per labelled episode: its label, its query count and, per chain, the first firing of each config.
-_Row = tuple[bool, int, tuple[tuple[int | None, ...], ...]]
+# Per labelled episode: label, query count, split, profile flag, per detector its firsts.
+_Row = tuple[bool, int, str, bool, tuple[Any, ...]]
 
 
 def calibrate(
@@ -237,20 +233,25 @@ def calibrate(
     grid: CalibrationGrid | None = None,
     holdout: float = 0.3,
     seed: int = 0,
+    profile: float = 0.5,
     on_episode: Callable[[Episode], None] | None = None,
 ) -> CalibrationResult:
     """Choose a configuration whose false-alarm rate on successful rollouts is at most ``alpha``.
 
     Episodes stream: each is replayed once under every configuration of every chain, and only a
-    few integers per episode are kept (its label, length and first firing per configuration).
+    few integers per episode are kept (its label, length and first firing per configuration; for
+    a fitted detector, the steps of its count readings).
 
     Args:
-        episodes: labelled episodes (unlabelled ones are counted and skipped).
+        episodes: labelled episodes (unlabelled ones are counted and skipped). Calibrate on
+            rollouts *without* the monitor: a rewind changes the outcome (``rewound`` counts them).
         alpha: the false-alarm level, in (0, 1).
-        base: the configuration whose other settings are kept (default: ``MonitorConfig()``).
-        grid: the parameter values searched.
+        base: the detectors to calibrate (its enabled ones) and every other setting kept
+            (default: ``MonitorConfig()``); ``combine`` must be ``"any"``.
+        grid: the parameter values searched (default: each detector's own).
         holdout: the fraction of episodes held out as the test split, in [0, 1).
         seed: the split seed.
+        profile: the fraction of calibration episodes a fitted detector is fitted on, in (0, 1).
         on_episode: called after each episode (progress display).
 
     Example:
@@ -261,107 +262,171 @@ def calibrate(
         ...                for q, c in enumerate(counts))
         ...     return Episode(f"ep{i}", "-", "rollout", "t", ok, None, qs)
         >>> eps = [ep(i, [2, 2, 1, 1], True) for i in range(19)] + [ep(99, [1, 2, 2, 2], False)]
-        >>> result = calibrate(eps, 0.1, holdout=0.0)
-        >>> result.chosen.calibration.recall, result.chosen.calibration.false_alarm_rate
+        >>> result = calibrate(eps, 0.1, base=MonitorConfig.preset("sprvla"), holdout=0.0)
+        >>> result.calibration.recall, result.calibration.false_alarm_rate
         (1.0, 0.0)
     """
     if not 0 < alpha < 1:
         raise ConfigError("alpha", alpha, "must be in (0, 1)")
     if not 0 <= holdout < 1:
         raise ConfigError("holdout", holdout, "must be in [0, 1)")
+    if not 0 < profile < 1:
+        raise ConfigError("profile", profile, "must be in (0, 1)")
     base = MonitorConfig() if base is None else base
     grid = CalibrationGrid() if grid is None else grid
+    if base.combine != "any":
+        raise ConfigError("combine", base.combine, "calibration combines detectors with 'any' only")
+    active = [d for d in base.detectors if d.enabled]
+    if not active:
+        raise ConfigError("detectors", [d.detector_name for d in base.detectors], "no enabled detector")
     chains = build_chains(grid, base)
-    names = {f"{j}:{k}": cfg for j, chain in enumerate(chains) for k, cfg in enumerate(chain)}
-    rows: dict[str, list[_Row]] = {"calibration": [], "test": []}
-    unlabelled = 0
+    for d in active:  # a bad grid fails before any episode is read
+        if d.fitted:
+            d.calibration_axes(grid.for_detector(d))
+    specs: dict[str, Any] = {}
+    recorders: dict[str, Any] = {}
+    for i, d in enumerate(active):
+        if d.fitted:
+            recorders[d.detector_name] = specs[f"{i}:rec"] = d.recorder()  # type: ignore[attr-defined]
+            continue
+        for j, chain in enumerate(chains[d.detector_name]):
+            for k, c in enumerate(chain):
+                specs[f"{i}:{j}:{k}"] = base.with_detectors([c])
+    rows: list[_Row] = []
+    unlabelled = rewound = 0
+    strict = base.parse == "strict"
     for episode in episodes:
-        if episode.success is not None:
-            replayed = replay_episode(episode, names, first_only=True)
-            firsts = tuple(
-                tuple(_index(replayed.first(f"{j}:{k}")) for k in range(len(chain)))
-                for j, chain in enumerate(chains)
-            )
-            rows[split_of(episode.episode_id, seed, holdout)].append(
-                (episode.success, len(episode.queries), firsts)
-            )
-        else:
+        if episode.success is None:
             unlabelled += 1
+        else:
+            rewound += has_rewinds(episode)
+            for recorder in recorders.values():
+                recorder.clear()
+            replayed = replay_episode(episode, specs, first_only=True, strict=strict)
+            index = {q.query: n for n, q in enumerate(episode.queries)}
+            firsts: list[Any] = []
+            for i, d in enumerate(active):
+                if d.fitted:
+                    segs = recorders[d.detector_name].segments
+                    firsts.append(tuple((c, tuple(index[s] for s in steps)) for c, steps in segs))
+                else:
+                    firsts.append(
+                        tuple(
+                            tuple(first_of(replayed.first(f"{i}:{j}:{k}")) for k in range(len(chain)))
+                            for j, chain in enumerate(chains[d.detector_name])
+                        )
+                    )
+            split = split_of(episode.episode_id, seed, holdout)
+            in_profile = (
+                split == "calibration" and split_of(f"profile:{episode.episode_id}", seed, profile) == "test"
+            )
+            rows.append((episode.success, len(episode.queries), split, in_profile, tuple(firsts)))
         if on_episode is not None:
             on_episode(episode)
-    calibration = rows["calibration"]
-    n = sum(1 for success, _, _ in calibration if success)
-    budget = alpha / len(chains)
-    allowed = allowed_false_alarms(budget, n)
-    picks = tuple(_pick(j, chain, calibration, budget, allowed) for j, chain in enumerate(chains))
-    fitting = [p for p in picks if p.position is not None]
-    chosen = max(fitting, key=_power_key, default=None)
-    test = None
-    if chosen is not None and chosen.position is not None:
-        test = _metrics(rows["test"], chosen.chain, chosen.position, "test")
-    notes = []
-    if allowed < 0:
-        notes.append(
-            f"{n} calibration successes are too few for alpha={alpha:g} over {len(chains)} chain(s): "
-            f"at least {math.ceil(1 / budget - 1 - 1e-9)} are needed"
+    return _choose(rows, active, chains, grid, base, alpha, seed, holdout, unlabelled, rewound)
+
+
+Positions = Callable[[_Row], tuple[tuple[int | None, ...], ...]]
+
+
+def _scored(
+    i: int,
+    d: DetectorConfig,
+    calibration: list[_Row],
+    chains: dict[str, list[tuple[DetectorConfig, ...]]],
+    grid: CalibrationGrid,
+) -> tuple[tuple[tuple[DetectorConfig, ...], ...], list[_Row], Positions]:
+    """Detector ``i``'s chains, the calibration rows it is scored on, and its firsts per row."""
+    if not d.fitted:
+
+        def recorded(row: _Row) -> tuple[tuple[int | None, ...], ...]:
+            return row[4][i]  # type: ignore[no-any-return]
+
+        return tuple(chains[d.detector_name]), calibration, recorded
+    profile = [r[4][i] for r in calibration if r[0] and r[3]]
+    chain: tuple[DetectorConfig, ...] = d.fit_chain(profile, grid.for_detector(d))  # type: ignore[attr-defined]
+
+    def fitted(row: _Row) -> tuple[tuple[int | None, ...], ...]:
+        return (tuple(c.first_firing(row[4][i]) for c in chain),)  # type: ignore[attr-defined]
+
+    return ((chain,) if chain else ()), [r for r in calibration if not r[3]], fitted
+
+
+def _choose(
+    rows: list[_Row],
+    active: list[DetectorConfig],
+    chains: dict[str, list[tuple[DetectorConfig, ...]]],
+    grid: CalibrationGrid,
+    base: MonitorConfig,
+    alpha: float,
+    seed: int,
+    holdout: float,
+    unlabelled: int,
+    rewound: int,
+) -> CalibrationResult:
+    calibration = [r for r in rows if r[2] == "calibration"]
+    n = sum(1 for r in calibration if r[0])
+    budget = alpha / len(active)
+    results: list[DetectorCalibration] = []
+    per_episode: list[Callable[[_Row], int | None]] = []
+    notes: list[str] = []
+    for i, d in enumerate(active):
+        d_chains, used, positions = _scored(i, d, calibration, chains, grid)
+        if d.fitted and not d_chains:
+            notes.append(f"{d.detector_name}: no calibration success in its profile part; not fitted")
+        labelled = [(r[0], r[1], positions(r)) for r in used]
+        chain_budget = budget / max(1, len(d_chains))
+        d_n = sum(1 for r in used if r[0])
+        allowed = allowed_false_alarms(chain_budget, d_n)
+        picks = tuple(pick_chain(j, c, labelled, chain_budget, allowed, d_n) for j, c in enumerate(d_chains))
+        fitting = [p for p in picks if p.position is not None]
+        chosen = max(fitting, key=power_key, default=None)
+        note = None
+        if d_chains and allowed < 0:
+            need = math.ceil(1 / chain_budget - 1 - 1e-9)
+            note = (
+                f"{d.detector_name}: {d_n} calibration successes are too few for alpha={alpha:g} over "
+                f"{len(active)} detector(s) and {len(d_chains)} chain(s): at least {need} are needed"
+            )
+        elif d_chains and chosen is None:
+            worst = min(
+                sum(1 for ok, _, firsts in labelled if ok and firsts[j][0] is not None)
+                for j in range(len(d_chains))
+            )
+            note = (
+                f"{d.detector_name}: even its most conservative configuration exceeds the false-alarm "
+                f"budget: at best {worst} of {d_n} calibration successes flagged, {allowed} allowed"
+            )
+        elif chosen is not None and chosen.calibration is not None and chosen.calibration.recall == 0.0:
+            note = f"{d.detector_name}: dropped, its pick detects none of the calibration failures"
+            chosen = None
+        if note is not None:
+            notes.append(note)
+        results.append(DetectorCalibration(d.detector_name, d.type, budget, d_chains, picks, chosen, note))
+        if chosen is not None and chosen.position is not None:
+            per_episode.append(lambda row, p=positions, c=chosen: p(row)[c.chain][c.position])  # type: ignore[misc]
+    kept = {r.name: r.chosen.config for r in results if r.chosen is not None and r.chosen.config is not None}
+    if not kept:
+        return CalibrationResult(
+            alpha, seed, holdout, tuple(results), None, None, None, n, unlabelled, rewound, tuple(notes)
         )
-    elif chosen is None:
-        worst = min(
-            sum(1 for success, _, firsts in calibration if success and firsts[j][0] is not None)
-            for j in range(len(chains))
-        )
-        notes.append(
-            f"even the most conservative configuration of every chain exceeds the false-alarm budget: "
-            f"at best {worst} of {n} calibration successes flagged, {allowed} allowed"
-        )
+    entries = [kept.get(d.detector_name, d.with_params(enabled=False)) for d in base.detectors]
+    config = base.with_detectors(entries)
+
+    def combined(row: _Row) -> int | None:
+        fired = [f for f in (get(row) for get in per_episode) if f is not None]
+        return min(fired, default=None)
+
     return CalibrationResult(
-        alpha, seed, holdout, tuple(chains), picks, chosen, test, n, unlabelled, tuple(notes)
+        alpha,
+        seed,
+        holdout,
+        tuple(results),
+        config,
+        rows_metrics(calibration, combined, "calibrated (calibration split)"),
+        rows_metrics([r for r in rows if r[2] == "test"], combined, "calibrated (test split)"),
+        n,
+        unlabelled,
+        rewound,
+        tuple(notes),
     )
-
-
-def _index(firing: Any) -> int | None:
-    return None if firing is None else int(firing.index)
-
-
-def _score(firsts: tuple[int | None, ...]) -> float:
-    return next((k for k, first in enumerate(firsts) if first is not None), math.inf)
-
-
-def _metrics(rows: list[_Row], chain: int, position: int, name: str) -> DetectionMetrics:
-    acc = MetricsAccumulator(name)
-    for success, queries, firsts in rows:
-        acc.add(success=success, first_detection=firsts[chain][position], queries=queries)
-    return acc.result()
-
-
-def _pick(
-    j: int, chain: tuple[MonitorConfig, ...], rows: list[_Row], budget: float, allowed: int
-) -> ChainPick:
-    scores = sorted(_score(firsts[j]) for success, _, firsts in rows if success)
-    position = None
-    alarms = 0
-    for k in range(len(chain)):
-        count = sum(1 for s in scores if s <= k)
-        if count > allowed:
-            break
-        position, alarms = k, count
-    if position is None:
-        return ChainPick(j, budget, allowed, None, None, 0, None)
-    return ChainPick(
-        j,
-        budget,
-        allowed,
-        position,
-        chain[position],
-        alarms,
-        _metrics(rows, j, position, f"chain {j}[{position}]"),
-    )
-
-
-def _power_key(pick: ChainPick) -> tuple[float, float, int]:
-    m = pick.calibration
-    recall = m.recall if m is not None and m.recall is not None else 0.0
-    speed = (
-        m.mean_queries_to_detection if m is not None and m.mean_queries_to_detection is not None else math.inf
-    )
-    return (recall, -speed, -pick.chain)

@@ -14,7 +14,7 @@ Replay is *detection only*. For every configuration a fresh detector
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from progress_monitor.actions import ActionDecoder
 from progress_monitor.config import MonitorConfig
@@ -105,19 +105,24 @@ def read_plan(
 ) -> Plan | None:
     """The plan of one recorded query exactly as a live monitor with ``parse`` = strict/lenient
     reads it (:func:`~progress_monitor.parser.parse_for_monitor`): the action field never decides
-    whether the answer is readable. Without answer text, the recorded plan is used.
+    whether the answer is readable. Without answer text, the recorded plan is used. The recorded
+    plan's ``count_confidence`` (which no answer text holds) is kept.
     """
     if record.answer is None:
         return record.plan
-    return parse_for_monitor(record.answer, strict=strict, action_decoder=action_decoder)[0]
+    plan = parse_for_monitor(record.answer, strict=strict, action_decoder=action_decoder)[0]
+    confidence = None if record.plan is None else record.plan.count_confidence
+    if plan is not None and confidence is not None:
+        plan = replace(plan, count_confidence=confidence)  # the text cannot hold it; the plan does
+    return plan
 
 
-def _detector(spec: MonitorConfig | Detector) -> tuple[Detector, bool]:
+def _detector(spec: MonitorConfig | Detector, strict: bool) -> tuple[Detector, bool]:
     if isinstance(spec, MonitorConfig):
         return build_detector(spec), spec.parse == "strict"
     if isinstance(spec, Detector):
         spec.reset()
-        return spec, False
+        return spec, strict
     raise TypeError(
         f"a configuration must be a MonitorConfig or a Detector, actual type: {type(spec).__name__}"
     )
@@ -129,11 +134,13 @@ def replay_episode(
     *,
     action_decoder: ActionDecoder | None = None,
     first_only: bool = False,
+    strict: bool = False,
 ) -> EpisodeReplay:
     """Replay one episode under every configuration of ``configs`` (name -> config or detector).
 
     With ``first_only`` each configuration stops at its first firing (all that metrics and
-    calibration need).
+    calibration need). ``strict`` is the parse mode for configurations given as detectors (a
+    ``MonitorConfig`` brings its own).
 
     Example:
         >>> from progress_monitor import MonitorConfig, Plan
@@ -155,8 +162,8 @@ def replay_episode(
 
     firings: dict[str, tuple[Firing, ...]] = {}
     for name, spec in configs.items():
-        detector, strict = _detector(spec)
-        read = plans_for(strict)
+        detector, strict_parse = _detector(spec, strict)
+        read = plans_for(strict_parse)
         fired: list[Firing] = []
         was_rewinding = False
         for index, (record, plan) in enumerate(zip(episode.queries, read, strict=True)):
