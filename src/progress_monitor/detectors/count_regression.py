@@ -120,6 +120,10 @@ class CountRuleConfig(DetectorConfig):
             raise ValueError(f"window ({self.window}) must be >= confirm + 1 ({self.confirm + 1})")
         return self
 
+    def progress_bounds(self) -> dict[str, int]:
+        """A count falling by less than ``drop`` per query never fires (no bound without ``drop``)."""
+        return {} if self.drop is None else {"max_decrease": self.drop - 1}
+
     def rule(self) -> dict[str, Any]:
         """The keyword arguments of the rule, for ``build()``."""
         return {

@@ -82,6 +82,16 @@ class DetectorConfig(_Config):
         :mod:`progress_monitor.testing` checks it."""
         return None
 
+    def progress_bounds(self) -> dict[str, int]:
+        """What an episode that makes progress must respect for this detector never to fire on it.
+
+        Keys (absent: no constraint): ``max_plateau`` (queries at one count before the next lower
+        one), ``max_queries`` (episode length), ``min_move`` (pixels the planned trajectory moves
+        per query), ``max_decrease`` (count decrease per query). :mod:`progress_monitor.testing`
+        checks the promise.
+        """
+        return {}
+
     def with_params(self, **params: Any) -> DetectorConfig:
         """A validated copy with ``params`` changed."""
         return type(self).model_validate({**self.model_dump(), **params})  # type: ignore[no-any-return]

@@ -146,6 +146,10 @@ class TrajectoryStagnationConfig(DetectorConfig):
             raise ValueError("tolerance must be finite")
         return value
 
+    def progress_bounds(self) -> dict[str, int]:
+        """A trajectory moving by more than ``tolerance`` each query never fires."""
+        return {"min_move": math.floor(self.tolerance) + 1}
+
     def build(self) -> TrajectoryStagnation:
         """The detector."""
         return TrajectoryStagnation(

@@ -218,6 +218,11 @@ class ProgressStallConfig(DetectorConfig):
             name=self.detector_name,
         )
 
+    def progress_bounds(self) -> dict[str, int]:
+        """A new lowest count at least every ``min(T)`` queries never fires."""
+        limits = [*self.thresholds.values(), *(() if self.default is None else (self.default,))]
+        return {"max_plateau": min(limits)} if limits else {}
+
     def recorder(self) -> StallRecorder:
         """The recorder calibration replays (same missing-reading policy)."""
         return StallRecorder(on_missing=self.on_missing)

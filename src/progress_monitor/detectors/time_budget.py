@@ -79,6 +79,10 @@ class TimeBudgetConfig(DetectorConfig):
         "queries": Axis(tuple(range(4, 101, 2)), "high"),
     }
 
+    def progress_bounds(self) -> dict[str, int]:
+        """Episodes of at most ``queries`` queries never fire it."""
+        return {"max_queries": self.queries}
+
     def build(self) -> TimeBudget:
         """The detector."""
         return TimeBudget(self.queries, enabled=self.enabled, name=self.detector_name)
