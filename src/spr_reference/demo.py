@@ -21,9 +21,13 @@ The scenario (task, initial state, fault timing) was chosen to show a rewind tha
 report says so, and points to the measured tables of ``docs/results.md``, where the monitor does
 not always help.
 
+``--monitor-config CFG`` runs any :class:`~progress_monitor.MonitorConfig` instead of the
+``paper`` preset: a JSON file (e.g. the output of ``progress-monitor calibrate``) or ``preset:NAME``.
+
 Example::
 
     spr demo --out demo_out
+    spr demo --out demo_cal --monitor-config cfg.json
 """
 
 from __future__ import annotations
@@ -192,7 +196,12 @@ def _summary(result: Any) -> dict[str, Any]:
 
 
 def run_demo(
-    out: str | Path = "demo_out", *, policy: str = "auto", compare: bool = True, every: int = 2
+    out: str | Path = "demo_out",
+    *,
+    policy: str = "auto",
+    compare: bool = True,
+    every: int = 2,
+    monitor_config: str = "preset:paper",
 ) -> dict[str, Any]:
     """Run the demo and write its files into ``out``; returns the report (also ``report.json``).
 
@@ -201,9 +210,20 @@ def run_demo(
         policy: ``"auto"`` (shipped checkpoint if any, else the expert), ``"spr"`` or ``"expert"``.
         compare: also run the same episode without the monitor.
         every: render a video frame every ``every`` steps (besides the query images).
+        monitor_config: the monitor's config: a MonitorConfig JSON file or ``preset:NAME``.
+
+    Raises:
+        ConfigError: ``monitor_config`` cannot be read.
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from progress_monitor import ProgressMonitor
+    from progress_monitor import MonitorConfig, ProgressMonitor
+
+    config = MonitorConfig.from_file(monitor_config)
+    described = (
+        f"preset '{monitor_config.removeprefix('preset:')}'"
+        if monitor_config.startswith("preset:")
+        else f"config {monitor_config}"
+    )
     from spr_reference.eval.episode import write_episode_log
     from spr_reference.sim import run_episode
     from spr_reference.viz import FrameCapture, save_rerun, save_video
@@ -224,7 +244,7 @@ def run_demo(
     capture = FrameCapture(every=every)
     _log.info("episode with the monitor (%s): up to %d steps", used, setup.max_steps)
     hooks = [capture, _StepProgress("with the monitor", setup.max_steps)]
-    result = run_episode(env, agent, ProgressMonitor.from_preset("paper"), hooks=hooks, **kwargs)
+    result = run_episode(env, agent, ProgressMonitor(config), hooks=hooks, **kwargs)
     if result.steps not in capture.frames:  # the last frame, so the video ends on the outcome
         capture(env, env.observe(render=True), None)
     _log.info("writing the rerun recording, the GIF and the MP4 (%d frames)", len(capture.frames))
@@ -240,7 +260,7 @@ def run_demo(
         f"demo-{setup.task}-{setup.init_state}",
         env.instruction,
         result,
-        meta={"demo": setup.__dict__, "policy": used, "monitor": "preset:paper"},
+        meta={"demo": setup.__dict__, "policy": used, "monitor": monitor_config},
         extra={"policy": used, "rewinds": result.rewinds, "faults": [list(f) for f in result.faults]},
     )
     report: dict[str, Any] = {
@@ -250,7 +270,8 @@ def run_demo(
         "init_state": setup.init_state,
         "failure": setup.story,
         "fault": fault.model_dump(mode="json"),
-        "monitor": "ProgressMonitor preset 'paper'",
+        "monitor": f"ProgressMonitor {described}",
+        "monitor_config": config.model_dump(mode="json"),
         "with_monitor": _summary(result),
         "files": [str(p) for p in (rrd, *videos, log, *pngs, out / "report.json")],
     }
@@ -284,7 +305,7 @@ def format_report(report: dict[str, Any]) -> str:
         f"policy: {report['policy']}",
         f"injected failure: {report['failure']} (DropObject on={fault['trigger']['on']!r}, "
         f"delay {fault['trigger']['delay']}, {fault['duration']} steps open)",
-        "with the progress monitor (preset 'paper'):",
+        f"with the progress monitor ({report['monitor'].removeprefix('ProgressMonitor ')}):",
         *(f"  - {e}" for e in w["events"]),
         f"  remaining count per query: {counts}  (R = a query under the rewind instruction)",
         f"  outcome: {_outcome(w)}, {w['rewinds']} rewind(s)",
@@ -300,9 +321,21 @@ def format_report(report: dict[str, Any]) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from progress_monitor import ConfigError
+
     if args.quiet:
         _log.setLevel(logging.WARNING)
-    report = run_demo(args.out, policy=args.policy, compare=not args.no_compare, every=args.every)
+    try:
+        report = run_demo(
+            args.out,
+            policy=args.policy,
+            compare=not args.no_compare,
+            every=args.every,
+            monitor_config=args.monitor_config,
+        )
+    except ConfigError as err:
+        _log.error("--monitor-config %s: %s", args.monitor_config, err)
+        return 2
     print(format_report(report))
     return 0
 
@@ -320,6 +353,13 @@ def add_demo_parser(commands: Any) -> argparse.ArgumentParser:
         help="auto: the shipped checkpoint if present, else the scripted expert",
     )
     p.add_argument("--no-compare", action="store_true", help="skip the run without the monitor")
+    p.add_argument(
+        "--monitor-config",
+        default="preset:paper",
+        metavar="CFG",
+        help="the monitor's MonitorConfig: a JSON file (e.g. from progress-monitor calibrate) or "
+        "preset:NAME (default preset:paper)",
+    )
     p.add_argument("--every", type=int, default=2, help="video frame every N steps (default 2)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(handler=_run)

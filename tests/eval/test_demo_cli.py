@@ -98,3 +98,17 @@ def test_the_printed_report_says_the_scenario_was_chosen_and_lists_every_file() 
     assert f"note: {RESULTS_NOTE}" in lines and "docs/results.md" in RESULTS_NOTE
     assert "chosen to show a rewind that helps" in RESULTS_NOTE
     assert "wrote: o/demo.gif, o/report.json" in lines
+
+
+def test_demo_refuses_a_bad_monitor_config_before_running(
+    caplog: pytest.LogCaptureFixture, tmp_path: Path
+) -> None:
+    code = main(["demo", "--out", str(tmp_path / "d"), "--monitor-config", str(tmp_path / "missing.json")])
+    assert code == 2
+    assert "--monitor-config" in caplog.text and "cannot read config file" in caplog.text
+    assert not (tmp_path / "d").exists()
+
+
+def test_eval_cli_refuses_a_bad_monitor_config(caplog: pytest.LogCaptureFixture, tmp_path: Path) -> None:
+    code = main(["eval", "--tasks", "lift", "--monitor-config", "spr=x.json", "--out", str(tmp_path)])
+    assert code == 2 and "the name 'spr' must be letters" in caplog.text

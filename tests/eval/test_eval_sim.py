@@ -159,3 +159,22 @@ def test_fresh_initial_states_are_seeded_and_marked(tmp_path: Path) -> None:
     first, second = (run_job(j) for j in jobs)
     assert (first["init_state"], first["init_seed"], second["init_seed"]) == (-1, 100_000, 100_001)
     assert run_job(jobs[0])["steps"] == first["steps"]
+
+
+def test_a_named_monitor_config_runs_and_is_recorded(tmp_path: Path) -> None:
+    from progress_monitor import MonitorConfig
+
+    stall = MonitorConfig(detectors=[{"type": "time_budget", "queries": 2}], rewind={"max_rewinds": 1})
+    config = _config(
+        tmp_path, suites=["nominal"], policies=["expert+budget"], monitor_configs={"budget": stall}
+    )
+    (job,) = plan_jobs(config)
+    assert job.monitor_config == ("budget", stall.model_dump_json())
+    record = run_job(job)
+    assert record["status"] == "ok", record.get("error")
+    assert record["rewinds"] == 1 and record["monitored"]
+    assert record["resolved"] == "scripted expert, monitor (rewind), config budget"
+    assert (
+        MonitorConfig.model_validate({k: v for k, v in record["monitor_config"].items() if k != "name"})
+        == stall
+    )

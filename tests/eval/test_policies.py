@@ -87,3 +87,80 @@ def test_monitor_config_carries_the_mode_and_the_preset(ckpts: Path) -> None:
     assert config.rewind.mode == "reverse_replay"
     assert config.stagnation.enabled is False  # the sprvla preset
     assert resolve_policy("baseline", "lift", checkpoints=ckpts).build_monitor() is None
+
+
+def test_a_modifier_may_name_a_preset_or_a_given_monitor_config(ckpts: Path) -> None:
+    from progress_monitor import MonitorConfig, ProgressMonitor
+
+    stall = MonitorConfig(detectors=[{"type": "progress_stall", "default": 12}])
+    replay = MonitorConfig(rewind={"mode": "reverse_replay"})
+    configs = {"stall": stall, "replay": replay}
+    spec = resolve_policy("spr+stall", "lift", checkpoints=ckpts, monitor_configs=configs)
+    assert (spec.monitor, spec.monitor_mode, spec.config) == ("stall", "instruction", stall)
+    assert spec.monitor_config("sprvla") == stall  # the named config wins over the run's preset
+    monitor = spec.build_monitor()
+    assert isinstance(monitor, ProgressMonitor) and monitor.config == stall
+    assert spec.resolved == "full checkpoint lift.safetensors, monitor (rewind), config stall"
+    assert spec.to_dict()["monitor"] == "stall"
+    # its own rewind mode, unless a later modifier says otherwise
+    assert resolve_policy("spr+replay", "lift", checkpoints=ckpts, monitor_configs=configs).monitor_mode == (
+        "reverse_replay"
+    )
+    assert (
+        resolve_policy(
+            "spr+stall+no-monitor", "lift", checkpoints=ckpts, monitor_configs=configs
+        ).build_monitor()
+        is None
+    )
+    assert resolve_policy(
+        "baseline+stall", "lift", checkpoints=ckpts, monitor_configs=configs
+    ).monitor_mode == ("instruction")
+    # presets are configs too
+    sprvla = resolve_policy("spr+sprvla", "lift", checkpoints=ckpts)
+    assert sprvla.monitor_config() == MonitorConfig.preset("sprvla")
+    assert resolve_policy("spr", "lift", checkpoints=ckpts).monitor is None
+
+
+def test_an_unknown_modifier_lists_the_monitor_configs(ckpts: Path) -> None:
+    from progress_monitor import MonitorConfig
+
+    with pytest.raises(
+        PolicyUnavailableError,
+        match=re.escape(
+            "unknown policy modifier 'cal' in 'spr+cal'; valid modifiers: monitor, no-monitor, "
+            "reverse-replay; monitor configs: mine, paper, sprvla"
+        ),
+    ):
+        resolve_policy("spr+cal", "lift", checkpoints=ckpts, monitor_configs={"mine": MonitorConfig()})
+
+
+def test_monitor_config_items_are_parsed_with_names(tmp_path: Path) -> None:
+    from progress_monitor import MonitorConfig
+    from spr_reference.eval.cli import parse_monitor_configs
+
+    cfg = MonitorConfig(detectors=[{"type": "progress_stall"}])
+    (tmp_path / "calibrated.json").write_text(cfg.model_dump_json())
+    got = parse_monitor_configs(
+        [f"cal={tmp_path / 'calibrated.json'}", str(tmp_path / "calibrated.json"), "preset:sprvla"]
+    )
+    assert got == {"cal": cfg, "calibrated": cfg, "sprvla": MonitorConfig.preset("sprvla")}
+
+
+@pytest.mark.parametrize(
+    ("item", "message"),
+    [
+        ("a+b=x.json", "--monitor-config 'a+b=x.json': the name 'a+b' must be letters, digits"),
+        (
+            "no-monitor=x.json",
+            "the name 'no-monitor' must be letters, digits, '_', '.' or '-' and not a policy",
+        ),
+        ("x=missing.json", "--monitor-config 'x=missing.json': path: cannot read config file"),
+    ],
+)
+def test_bad_monitor_config_items_are_named(item: str, message: str) -> None:
+    from spr_reference.eval.cli import parse_monitor_configs
+
+    with pytest.raises(ValueError, match=re.escape(message)):
+        parse_monitor_configs([item])
+    with pytest.raises(ValueError, match=re.escape("the name 'sprvla' is given twice")):
+        parse_monitor_configs(["preset:sprvla", "sprvla=preset:sprvla"])

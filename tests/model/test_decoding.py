@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from progress_monitor import parse_plan
-from spr_reference.model.decoding import greedy_decode
+from spr_reference.model.decoding import decode_answer, greedy_decode
 from spr_reference.model.errors import TokenizerError
 from spr_reference.model.grammar import AnswerSpec, Grammar
 from spr_reference.model.network import SPRNet
@@ -94,3 +94,30 @@ def test_spec_length_bound_is_checked() -> None:
         TINY.model_copy(update={"max_answer_tokens": 40}).model_validate(
             {**TINY.model_dump(), "max_answer_tokens": 40}
         )
+
+
+@settings(max_examples=20, deadline=None)
+@given(spec_index=st.integers(0, len(SPECS) - 1), seed=st.integers(0, 2**16), pixel=st.integers(0, 255))
+def test_decode_answer_reads_the_count_probability_without_changing_the_answer(
+    spec_index: int, seed: int, pixel: int
+) -> None:
+    spec = SPECS[spec_index]
+    grammar = Grammar(TOK, spec)
+    net = _net(spec, seed)
+    image = torch.full((1, 32, 32, 3), pixel, dtype=torch.uint8)
+    instr = torch.tensor([TOK.text_ids("pick up the bowl")])
+    ids, probability = decode_answer(net, grammar, image, instr)
+    assert ids == greedy_decode(net, grammar, image, instr)
+    if not spec.count:
+        assert probability is None
+    else:  # the greedy choice among max_count + 1 allowed counts has at least 1 / (max_count + 1)
+        assert 1 / (spec.max_count + 1) - 1e-6 <= probability <= 1.0
+    assert decode_answer(net, grammar, image, instr, follow=ids) == (ids, probability)
+
+
+def test_a_single_allowed_count_is_certain() -> None:
+    spec = AnswerSpec(chunk=1, max_count=0)
+    ids, probability = decode_answer(
+        _net(spec, 0), Grammar(TOK, spec), torch.zeros((1, 32, 32, 3), dtype=torch.uint8), torch.tensor([[1]])
+    )
+    assert probability == 1.0 and parse_plan(TOK.decode(ids), action_decoder=_decoder()).count == 0

@@ -42,6 +42,9 @@ def test_policy_returns_text_plan_and_unnormalised_actions(trained: Path, sample
     assert monitor.step(out.answer) is not None
     # Same input, same answer; a bare image works too.
     assert policy(samples[0].image, samples[0].instruction).ids == out.ids
+    # The count's probability rides on the plan (the text cannot hold it).
+    assert 0 < out.plan.count_confidence <= 1
+    assert monitor.step(out.answer).subtask_count == out.plan.count
 
 
 def test_policy_fits_the_harness_runner_split(trained: Path, samples: list[Sample]) -> None:
@@ -103,6 +106,7 @@ def test_the_shipped_lift_checkpoint_loads_and_answers() -> None:
     image = np.full((128, 128, 3), 120, dtype=np.uint8)
     out = policy(image, "pick up the red cube")
     assert out.plan.count is not None and out.actions.shape == (8, 7)
+    assert 0 < out.plan.count_confidence <= 1
     with pytest.raises(KeyError, match=re.escape("no shipped checkpoint for task 'push', variant 'full'")):
         SPRPolicy.pretrained("push")
     with pytest.raises(KeyError, match=re.escape("shipped: ['lift:full', 'lift:baseline'")):

@@ -4,18 +4,23 @@ Example::
 
     spr eval --tasks lift,stack,libero_object --suite nominal,camera,faults \
         --policies baseline,no-rewind,spr --episodes 50 --out results/
+
+    # any MonitorConfig (e.g. the output of progress-monitor calibrate), named by a policy modifier
+    spr eval --tasks libero_object --suite nominal,drop --monitor-config calibrated=cfg.json \
+        --policies spr+no-monitor,spr+paper,spr+calibrated --out results/
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import re
 import shlex
 import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_eval_parser"]
+__all__ = ["add_eval_parser", "parse_monitor_configs"]
 
 _log = logging.getLogger("spr.eval")
 
@@ -24,10 +29,46 @@ def _split(text: str) -> list[str]:
     return [t.strip() for t in text.split(",") if t.strip()]
 
 
+def parse_monitor_configs(items: list[str]) -> dict[str, Any]:
+    """``[NAME=]CFG`` items (``CFG``: a MonitorConfig JSON file or ``preset:NAME``) -> name -> config.
+
+    ``NAME`` defaults to the file's stem (or the preset's name).
+
+    Raises:
+        ValueError: a bad name, a duplicate, or a config that cannot be read (the message says which).
+    """
+    from progress_monitor import ConfigError, MonitorConfig
+    from spr_reference.eval.policies import BASE_POLICIES, MODIFIERS
+
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, spec = item.partition("=")
+        if not sep:
+            spec = item
+            name = item.removeprefix("preset:") if item.startswith("preset:") else Path(item).stem
+        if not re.fullmatch(r"[A-Za-z0-9_.-]+", name) or name in MODIFIERS or name in BASE_POLICIES:
+            raise ValueError(
+                f"--monitor-config {item!r}: the name {name!r} must be letters, digits, '_', '.' or '-' "
+                f"and not a policy name or modifier ({', '.join(sorted({*MODIFIERS, *BASE_POLICIES}))})"
+            )
+        if name in out:
+            raise ValueError(f"--monitor-config {item!r}: the name {name!r} is given twice")
+        try:
+            out[name] = MonitorConfig.from_file(spec)
+        except ConfigError as err:
+            raise ValueError(f"--monitor-config {item!r}: {err}") from None
+    return out
+
+
 def _run(args: argparse.Namespace) -> int:
     from spr_reference.eval.policies import PolicyUnavailableError
     from spr_reference.eval.run import EvalConfig, evaluate
 
+    try:
+        monitor_configs = parse_monitor_configs(args.monitor_config)
+    except ValueError as err:
+        _log.error("%s", err)
+        return 2
     config = EvalConfig(
         tasks=_split(args.tasks),
         suites=_split(args.suite),
@@ -42,6 +83,7 @@ def _run(args: argparse.Namespace) -> int:
         checkpoints=None if args.checkpoints is None else str(args.checkpoints),
         preset=args.preset,
         init_states=args.init_states,
+        monitor_configs=monitor_configs,
         backend=args.backend,
         workers=args.workers,
         ray_address=args.ray_address,
@@ -100,7 +142,20 @@ def add_eval_parser(commands: Any) -> argparse.ArgumentParser:
         help="fixed (default): the benchmark's 50 states; fresh: states from the task's sampler "
         "(seeds disjoint from every demo's), for calibration runs",
     )
-    p.add_argument("--preset", default="paper", help="monitor preset: paper or sprvla (default paper)")
+    p.add_argument(
+        "--preset",
+        default="paper",
+        help="monitor preset of monitored policies that name no config (default paper)",
+    )
+    p.add_argument(
+        "--monitor-config",
+        action="append",
+        default=[],
+        metavar="[NAME=]CFG",
+        help="a MonitorConfig JSON file (e.g. from progress-monitor calibrate) or preset:NAME, usable as "
+        "a policy modifier: --monitor-config cal=cfg.json --policies spr+cal "
+        "(repeatable; NAME: the file's stem)",
+    )
     p.add_argument("--backend", choices=("process", "serial", "ray"), default="process")
     p.add_argument("--workers", type=int, default=2, help="parallel workers (default 2)")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: local)")

@@ -10,6 +10,7 @@ with ``status="crashed"`` and the error text: a crashed episode is never dropped
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import re
 import time
@@ -44,6 +45,8 @@ class EpisodeJob:
         log_dir: where the per-episode JSONL log goes.
         init_states: ``fixed`` (the benchmark's initial state ``episode % 50``) or ``fresh`` (a
             state drawn by the task's sampler from seed ``FRESH_EVAL_SEED + episode``).
+        monitor_config: ``(name, MonitorConfig JSON)`` of the named monitor config the policy name
+            asks for (``spr+NAME``, from ``--monitor-config``), or ``None``.
     """
 
     task: str
@@ -57,6 +60,7 @@ class EpisodeJob:
     preset: str
     log_dir: str
     init_states: str = "fixed"
+    monitor_config: tuple[str, str] | None = None
 
     @property
     def job_id(self) -> str:
@@ -175,15 +179,22 @@ def write_episode_log(
 def run_job(job: EpisodeJob) -> dict[str, Any]:
     """Run one episode; never raises for an episode failure (returns a ``crashed`` record instead)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    record: dict[str, Any] = {"job_id": job.job_id, **asdict(job), "status": "crashed", "error": None}
+    fields = {k: v for k, v in asdict(job).items() if k != "monitor_config"}
+    record: dict[str, Any] = {"job_id": job.job_id, **fields, "status": "crashed", "error": None}
     start = time.perf_counter()
     try:
+        from progress_monitor import MonitorConfig
         from spr_reference.eval.policies import resolve_policy
         from spr_reference.eval.suites import suite_setup
         from spr_reference.sim import run_episode
 
         setup = suite_setup(job.suite, job.task, episode=job.episode, seed=job.seed)
-        spec = resolve_policy(job.policy, setup.task, checkpoints=job.checkpoints)
+        named = {}
+        if job.monitor_config is not None:
+            config_name, config_json = job.monitor_config
+            named[config_name] = MonitorConfig.model_validate_json(config_json)
+            record["monitor_config"] = {"name": config_name, **json.loads(config_json)}
+        spec = resolve_policy(job.policy, setup.task, checkpoints=job.checkpoints, monitor_configs=named)
         record["resolved"] = spec.resolved
         record["model_key"] = spec.model_key
         record["monitored"] = spec.monitor_mode is not None

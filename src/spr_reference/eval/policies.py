@@ -18,6 +18,13 @@ Modifiers: ``+monitor`` (monitor in rewind mode), ``+no-monitor``, ``+reverse-re
 in ``reverse_replay`` mode: the model-free recovery for policies never trained to rewind).
 For example ``baseline+reverse-replay`` or ``expert+no-monitor``.
 
+A modifier may also name a **monitor config**: a preset (``+paper``, ``+sprvla``) or a config given
+to ``spr eval --monitor-config NAME=cfg.json`` (any :class:`~progress_monitor.MonitorConfig` JSON,
+e.g. the output of ``progress-monitor calibrate``): ``spr+calibrated`` runs the full checkpoint
+with that config, in its own rewind mode (a later ``+reverse-replay`` or ``+no-monitor`` still
+overrides the mode). Without one, a monitored policy uses ``--preset`` (default ``paper``). The
+config's name is part of the policy name, so its episodes are recorded apart.
+
 Checkpoints are looked up in a folder (default: the package's shipped checkpoints,
 ``spr_reference/model/checkpoints/``). For a task of a suite (``libero_object/3``) the task's own
 file ``libero_object_3[-<variant>].safetensors`` is used when it exists, else the suite's
@@ -32,12 +39,13 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final, Literal
 
 from progress_monitor import MonitorConfig, ProgressMonitor, RewindConfig
-from progress_monitor.presets import preset_config
+from progress_monitor.presets import PRESETS, preset_config
 from spr_reference.model.checkpoint_files import checkpoint_filename, find_checkpoint
 
 __all__ = [
@@ -103,6 +111,8 @@ class PolicySpec:
         variant: the training variant the checkpoint should have (``full``, ``no_rewind``, ``baseline``).
         monitor_mode: ``"instruction"`` (SPR rewind), ``"reverse_replay"`` or ``None`` (no monitor).
         resolved: a human-readable line saying what was actually used.
+        monitor: the named monitor config the name asked for (``None``: the run's preset).
+        config: that config (``None``: the run's preset).
     """
 
     name: str
@@ -112,6 +122,8 @@ class PolicySpec:
     variant: str | None
     monitor_mode: MonitorMode | None
     resolved: str
+    monitor: str | None = None
+    config: MonitorConfig | None = None
 
     @property
     def model_key(self) -> str:
@@ -129,10 +141,11 @@ class PolicySpec:
         return SPRPolicy.from_checkpoint(self.checkpoint, threads=1)
 
     def monitor_config(self, preset: str = "paper") -> MonitorConfig | None:
-        """The monitor config (``preset`` with this spec's rewind mode), or ``None`` without a monitor."""
+        """The monitor config (the named config, else ``preset``, with this spec's rewind mode), or
+        ``None`` without a monitor."""
         if self.monitor_mode is None:
             return None
-        base = preset_config(preset)
+        base = self.config if self.config is not None else preset_config(preset)
         rewind = RewindConfig.model_validate({**base.rewind.model_dump(), "mode": self.monitor_mode})
         config: MonitorConfig = MonitorConfig.model_validate(
             {**base.model_dump(), "rewind": rewind.model_dump()}
@@ -154,16 +167,24 @@ class PolicySpec:
             "variant": self.variant,
             "monitor_mode": self.monitor_mode,
             "resolved": self.resolved,
+            "monitor": self.monitor,
         }
 
 
-def resolve_policy(name: str, task: str, *, checkpoints: str | Path | None = None) -> PolicySpec:
+def resolve_policy(
+    name: str,
+    task: str,
+    *,
+    checkpoints: str | Path | None = None,
+    monitor_configs: Mapping[str, MonitorConfig] | None = None,
+) -> PolicySpec:
     """Resolve a policy name for ``task``.
 
     Args:
         name: ``<base>[+<modifier>...]`` (see the module docstring).
         task: the task name (``lift``, ``libero_object/3``...); checkpoints are per task.
         checkpoints: the folder holding ``<task>[-<variant>].safetensors`` (default: shipped ones).
+        monitor_configs: named monitor configs a modifier may name (besides the presets).
 
     Raises:
         PolicyUnavailableError: unknown base name or modifier (the message lists the valid
@@ -175,25 +196,42 @@ def resolve_policy(name: str, task: str, *, checkpoints: str | Path | None = Non
             f"unknown policy {base!r} in {name!r}; valid base names: {', '.join(sorted(BASE_POLICIES))}"
         )
     variant, mode = BASE_POLICIES[base]
+    named: dict[str, MonitorConfig] = {**{p: preset_config(p) for p in PRESETS}, **(monitor_configs or {})}
+    chosen: str | None = None
     for mod in mods:
-        if mod not in MODIFIERS:
+        if mod in MODIFIERS:
+            mode = MODIFIERS[mod]
+        elif mod in named:
+            chosen, mode = mod, named[mod].rewind.mode
+        else:
             raise PolicyUnavailableError(
                 f"unknown policy modifier {mod!r} in {name!r}; "
-                f"valid modifiers: {', '.join(sorted(MODIFIERS))}"
+                f"valid modifiers: {', '.join(sorted(MODIFIERS))}; "
+                f"monitor configs: {', '.join(sorted(named))}"
             )
-        mode = MODIFIERS[mod]
     monitor = {
         "instruction": "monitor (rewind)",
         "reverse_replay": "monitor (reverse replay)",
         None: "no monitor",
     }[mode]
+    if mode is not None and chosen is not None:
+        monitor += f", config {chosen}"
+    config = None if chosen is None else named[chosen]
+    extra = {"monitor": chosen, "config": config}
     if variant is None:
-        return PolicySpec(name, task, "expert", None, None, mode, f"scripted expert, {monitor}")
+        return PolicySpec(name, task, "expert", None, None, mode, f"scripted expert, {monitor}", **extra)
     folder = Path(checkpoints) if checkpoints is not None else default_checkpoint_dir()
     path = find_checkpoint(folder, task, variant)
     if path.is_file():
         return PolicySpec(
-            name, task, "checkpoint", path, variant, mode, f"{variant} checkpoint {path.name}, {monitor}"
+            name,
+            task,
+            "checkpoint",
+            path,
+            variant,
+            mode,
+            f"{variant} checkpoint {path.name}, {monitor}",
+            **extra,
         )
     if variant == "no_rewind":
         full = find_checkpoint(folder, task, "full")
@@ -206,6 +244,7 @@ def resolve_policy(name: str, task: str, *, checkpoints: str | Path | None = Non
                 "full",
                 mode,
                 f"full checkpoint {full.name} (no {path.name} found), {monitor}",
+                **extra,
             )
     fallback = f" (nor {checkpoint_filename(task)} to fall back on)" if variant == "no_rewind" else ""
     raise PolicyUnavailableError(

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from progress_monitor import MonitorConfig
 from spr_reference.eval.backends import run_jobs
 from spr_reference.eval.episode import EpisodeJob, episode_seed
 from spr_reference.eval.policies import PolicyUnavailableError, resolve_policy
@@ -45,6 +46,9 @@ class EvalConfig:
         preset: the monitor preset.
         init_states: ``fixed`` (the benchmark's 50 initial states) or ``fresh`` (states drawn by
             the task's own sampler from seeds disjoint from every demo's: for calibration runs).
+        preset: the monitor preset of monitored policies that name no config.
+        monitor_configs: named monitor configs, which policy names use as modifiers
+            (``spr+NAME``; see :mod:`spr_reference.eval.policies`).
         backend: ``process``, ``serial`` or ``ray``; ``workers``: parallel workers.
         skip_unavailable: record unavailable (policy, task) cells as skipped instead of failing.
         retry_crashed: rerun episodes recorded as crashed.
@@ -63,6 +67,7 @@ class EvalConfig:
     checkpoints: str | None = None
     preset: str = "paper"
     init_states: str = "fixed"
+    monitor_configs: Mapping[str, MonitorConfig] = field(default_factory=dict)
     backend: str = "process"
     workers: int = 2
     ray_address: str | None = None
@@ -124,7 +129,12 @@ def plan_jobs(config: EvalConfig) -> list[EpisodeJob]:
             limit = config.max_steps or round(spec.max_steps * config.steps_factor)
             for policy in config.policies:
                 try:
-                    resolve_policy(policy, setup_task, checkpoints=config.checkpoints)
+                    spec = resolve_policy(
+                        policy,
+                        setup_task,
+                        checkpoints=config.checkpoints,
+                        monitor_configs=config.monitor_configs,
+                    )
                 except PolicyUnavailableError as err:
                     if not config.skip_unavailable:
                         raise
@@ -146,11 +156,19 @@ def plan_jobs(config: EvalConfig) -> list[EpisodeJob]:
                             preset=config.preset,
                             log_dir=str(Path(config.out) / "logs"),
                             init_states=config.init_states,
+                            monitor_config=_named_config(spec.monitor, config.monitor_configs),
                         )
                     )
     # episode-major order: an interrupted run leaves every cell with the same first episodes
     jobs.sort(key=lambda j: j.episode)
     return jobs
+
+
+def _named_config(name: str | None, configs: Mapping[str, MonitorConfig]) -> tuple[str, str] | None:
+    """What a job carries of the named config its policy uses (presets travel by name)."""
+    if name is None or name not in configs:
+        return None
+    return name, configs[name].model_dump_json()
 
 
 def evaluate(config: EvalConfig, *, command: str | None = None, report_only: bool = False) -> dict[str, Path]:

@@ -10,7 +10,7 @@ model's action decoder can read) and ``actions``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from progress_monitor import ActionDecoder, Plan, parse_plan
 from spr_reference.model.checkpoint import Checkpoint, load_checkpoint
 from spr_reference.model.checkpoint_files import checkpoint_filename
-from spr_reference.model.decoding import greedy_decode
+from spr_reference.model.decoding import decode_answer
 from spr_reference.model.grammar import Grammar
 from spr_reference.model.network import resize_uint8
 from spr_reference.model.tokenizer import SPRTokenizer, token_to_bin
@@ -60,7 +60,8 @@ class SPROutput:
 
     Attributes:
         text: the canonical answer text (actions as ``<ACT_k>`` tokens).
-        plan: the parsed plan, with continuous actions.
+        plan: the parsed plan, with continuous actions and ``count_confidence``: the softmax
+            probability the model gave its count token (``None`` for a model without a count).
         actions: the action chunk ``(K, 7)`` (zeros ``(0, 7)`` for a model without actions).
         ids: the answer token ids.
     """
@@ -149,8 +150,10 @@ class SPRPolicy:
                 )
             wrist = self._image(wrist_image)
         instr = torch.tensor([self.tokenizer.text_ids(instruction) or [0]])
-        ids = greedy_decode(self.net, self.grammar, self._image(image), instr, wrist)
+        ids, count_probability = decode_answer(self.net, self.grammar, self._image(image), instr, wrist)
         text = self.tokenizer.decode(ids)
         plan = parse_plan(text, strict=True, action_decoder=self.decoder)
+        if count_probability is not None:
+            plan = replace(plan, count_confidence=count_probability)
         actions = np.asarray(plan.actions if plan.actions else np.zeros((0, 7)), dtype=np.float64)
         return SPROutput(text, plan, actions, tuple(ids))
