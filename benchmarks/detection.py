@@ -35,12 +35,14 @@ from pathlib import Path
 
 from progress_monitor import ConfigError, MonitorConfig, iter_episodes
 from progress_monitor.offline import CalibrationGrid, LogFormatError
-from progress_monitor.offline.benchmark import parse_states, plot_roc, run_benchmark, select_episodes
-
-DETECTORS = (
-    "count_regression,debounced_count_regression,trajectory_stagnation,progress_stall,count_confidence,time_budget"
+from progress_monitor.offline.benchmark import (
+    DETECTORS,
+    TOGETHER,
+    parse_states,
+    plot_roc,
+    run_benchmark,
+    select_episodes,
 )
-TOGETHER = "debounced_count_regression,trajectory_stagnation,progress_stall"
 
 
 def _sources(items: Sequence[str]) -> list[str]:
@@ -68,8 +70,10 @@ def _parser() -> argparse.ArgumentParser:
         "--policy", default=None, help="keep the episodes of this policy only (e.g. spr+no-monitor)"
     )
     p.add_argument("--alpha", type=float, default=0.1, help="false-alarm level of every calibration")
-    p.add_argument("--detectors", type=_names, default=_names(DETECTORS), metavar="TYPE,...")
-    p.add_argument("--together", type=_names, default=_names(TOGETHER), metavar="TYPE,...")
+    p.add_argument("--detectors", type=_names, default=DETECTORS, metavar="TYPE,...", help="calibrated alone")
+    p.add_argument(
+        "--together", type=_names, default=TOGETHER, metavar="TYPE,...", help="calibrated together"
+    )
     p.add_argument("--base", default="preset:paper", metavar="CFG", help="rewind and parse settings kept")
     p.add_argument("--grid", action="append", default=[], metavar="DETECTOR.PARAM=v1,v2")
     p.add_argument("--seed", type=int, default=0, help="seed of the profile split of fitted detectors")

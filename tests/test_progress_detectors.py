@@ -285,3 +285,120 @@ def test_plan_count_confidence_is_data_but_not_part_of_the_answer():
 )
 def test_new_detectors_pass_the_conformance_checker(detector):
     check_detector(detector)
+
+
+# The checker's optional members -----------------------------------------------------------------
+
+
+class _Base:
+    """A correct detector with every optional member: fires on the third reading of a count."""
+
+    name = "base"
+
+    def __init__(self):
+        self.enabled = True
+        self.seen = 0
+
+    def update(self, step, plan):
+        from progress_monitor import Anomaly
+
+        if not self.enabled or plan is None or plan.count is None:
+            return None
+        self.seen += 1
+        return Anomaly(self.name, step, "third") if self.seen == 3 else None
+
+    def reset(self):
+        self.seen = 0
+
+    def state_dict(self):
+        return {"seen": self.seen}
+
+    def load_state_dict(self, state):
+        self.seen = state["seen"]
+
+
+class FiresWhenDisabled(_Base):
+    def update(self, step, plan):
+        from progress_monitor import Anomaly
+
+        return Anomaly(self.name, step, "always") if not self.enabled else super().update(step, plan)
+
+
+class RecordsWhenDisabled(_Base):
+    def update(self, step, plan):
+        enabled, self.enabled = self.enabled, True
+        try:
+            result = super().update(step, plan)
+        finally:
+            self.enabled = enabled
+        return result if enabled else None
+
+
+class SavesHalf(_Base):
+    def load_state_dict(self, state):
+        self.seen = 0
+
+
+class SavesNoJson(_Base):
+    def state_dict(self):
+        return {"seen": {self.seen}}
+
+
+class OnlySaves(_Base):
+    load_state_dict = None
+
+
+class StringEnabled(_Base):
+    def __init__(self):
+        super().__init__()
+        self.enabled = "yes"
+
+
+@pytest.mark.parametrize(
+    ("detector", "message"),
+    [
+        (FiresWhenDisabled(), "a disabled detector must never fire, but it returned"),
+        (RecordsWhenDisabled(), "a disabled detector must record nothing, but enabled again it decides"),
+        (SavesHalf(), "after a state round trip at query"),
+        (SavesNoJson(), "state_dict() must return JSON data"),
+        (OnlySaves(), "state_dict() and load_state_dict(state) must both be defined, or neither"),
+        (StringEnabled(), "enabled must be a bool, actual value: 'yes'"),
+    ],
+    ids=lambda v: type(v).__name__ if not isinstance(v, str) else "",
+)
+def test_the_checker_checks_the_optional_members(detector, message):
+    from progress_monitor import DetectorCheckError
+
+    check_detector(_Base())
+    with pytest.raises(DetectorCheckError, match=re.escape(message)):
+        check_detector(detector)
+
+
+# TimeBudget -------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("queries", "plans", "fires"),
+    [
+        (3, [Plan(count=1)] * 3, []),  # exactly the budget: no
+        (3, [Plan(count=1)] * 4, [3]),  # one more: fires, and keeps firing
+        (3, [None, None, None, None, Plan()], [3, 4]),  # queries without an answer count too
+        (1, [Plan(count=0), Plan(count=0)], [1]),
+    ],
+)
+def test_time_budget_table(queries, plans, fires):
+    from progress_monitor.detectors import TimeBudget
+
+    det = TimeBudget(queries)
+    assert [i for i, p in enumerate(plans) if det.update(i, p) is not None] == fires
+    det.reset()  # the budget starts again
+    assert all(det.update(i, None) is None for i in range(queries))
+
+
+@given(st.integers(1, 50), st.lists(st.none() | st.builds(Plan, count=st.integers(0, 5)), max_size=50))
+def test_time_budget_never_fires_within_its_budget(queries, plans):
+    from progress_monitor.detectors import TimeBudget
+
+    det = TimeBudget(queries)
+    fired = [i for i, p in enumerate(plans) if det.update(i, p) is not None]
+    assert fired == list(range(queries, len(plans)))

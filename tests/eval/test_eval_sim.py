@@ -173,6 +173,7 @@ def test_a_named_monitor_config_runs_and_is_recorded(tmp_path: Path) -> None:
     record = run_job(job)
     assert record["status"] == "ok", record.get("error")
     assert record["rewinds"] == 1 and record["monitored"]
+    assert record["fired"]["time_budget"] >= 1  # anomalies per detector
     assert record["resolved"] == "scripted expert, monitor (rewind), config budget"
     assert (
         MonitorConfig.model_validate({k: v for k, v in record["monitor_config"].items() if k != "name"})

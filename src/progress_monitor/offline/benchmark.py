@@ -30,6 +30,8 @@ from progress_monitor.offline.replay import replay_episode
 
 __all__ = [
     "BASELINES",
+    "DETECTORS",
+    "TOGETHER",
     "DetectionBenchmark",
     "DetectionRow",
     "RocCurve",
@@ -41,6 +43,17 @@ __all__ = [
 
 BASELINES = ("time_budget", "count_confidence")
 """Detector types reported as baselines."""
+DETECTORS = (
+    "count_regression",
+    "debounced_count_regression",
+    "trajectory_stagnation",
+    "progress_stall",
+    "count_confidence",
+    "time_budget",
+)
+"""The detector types the benchmark calibrates alone and sweeps by default."""
+TOGETHER = ("debounced_count_regression", "trajectory_stagnation", "progress_stall")
+"""The detector types it calibrates together by default."""
 
 
 def parse_states(text: str) -> frozenset[int]:
@@ -257,15 +270,8 @@ def run_benchmark(
     test: Sequence[Episode],
     *,
     alpha: float = 0.1,
-    detectors: Sequence[str] = (
-        "count_regression",
-        "debounced_count_regression",
-        "trajectory_stagnation",
-        "progress_stall",
-        "count_confidence",
-        "time_budget",
-    ),
-    together: Sequence[str] = ("debounced_count_regression", "trajectory_stagnation", "progress_stall"),
+    detectors: Sequence[str] = DETECTORS,
+    together: Sequence[str] = TOGETHER,
     presets: Mapping[str, MonitorConfig] | None = None,
     base: MonitorConfig | None = None,
     grid: CalibrationGrid | None = None,

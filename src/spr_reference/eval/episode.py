@@ -16,7 +16,7 @@ import re
 import time
 import traceback
 import zlib
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -233,6 +233,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
             success_step=result.success_step,
             rewinds=result.rewinds,
             anomalies=len(result.anomalies),
+            fired=dict(Counter(getattr(a, "detector", str(a)) for _, _, a in result.anomalies)),
             rewind_steps=rewind_steps,
             recovered=bool(result.success and rewind_steps and result.success_step > rewind_steps[0]),
             faults=[list(f) for f in result.faults],
