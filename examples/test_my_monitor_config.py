@@ -2,7 +2,7 @@
 
 Copy it next to your tests, point CONFIG at your config (``MonitorConfig.from_file("cfg.json")``,
 e.g. the output of ``progress-monitor calibrate``), and run ``pytest``. Needs
-``pip install progress-monitor[testing]``.
+the ``testing`` extra (``pip install -e ".[testing]"`` from a clone).
 """
 
 from __future__ import annotations

@@ -184,9 +184,9 @@ except ImportError as err:
 """
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr
-    assert (
-        result.stdout == "progress_monitor.testing needs hypothesis: pip install progress-monitor[testing]\n"
-    )
+    from progress_monitor._extras import install_hint
+
+    assert result.stdout == f"progress_monitor.testing needs hypothesis: {install_hint('testing')}\n"
 
 
 def test_importing_the_core_does_not_import_the_testing_package():

@@ -294,6 +294,7 @@ def _outcome(summary: dict[str, Any]) -> str:
 def format_report(report: dict[str, Any]) -> str:
     """The short human-readable report printed by ``spr demo``."""
     w = report["with_monitor"]
+    monitor = report.get("monitor", "ProgressMonitor preset 'paper'").removeprefix("ProgressMonitor ")
     counts = "".join(
         "R" if i == "return to initial position" else str(c)
         for c, i in zip(w["counts"], w["instructions"], strict=True)
@@ -305,7 +306,7 @@ def format_report(report: dict[str, Any]) -> str:
         f"policy: {report['policy']}",
         f"injected failure: {report['failure']} (DropObject on={fault['trigger']['on']!r}, "
         f"delay {fault['trigger']['delay']}, {fault['duration']} steps open)",
-        f"with the progress monitor ({report['monitor'].removeprefix('ProgressMonitor ')}):",
+        f"with the progress monitor ({monitor}):",
         *(f"  - {e}" for e in w["events"]),
         f"  remaining count per query: {counts}  (R = a query under the rewind instruction)",
         f"  outcome: {_outcome(w)}, {w['rewinds']} rewind(s)",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from progress_monitor._extras import install_hint
 from progress_monitor.offline.benchmark import DetectionBenchmark, DetectionRow
 
 __all__ = ["plot_benchmark"]
@@ -27,7 +28,7 @@ def plot_benchmark(bench: DetectionBenchmark, path: str | Path) -> Path:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise ImportError("plotting needs matplotlib: pip install progress-monitor[plot]") from None
+        raise ImportError(f"plotting needs matplotlib: {install_hint('plot')}") from None
     types = list(dict.fromkeys(_type_of(c.name) for c in bench.curves))
     color = {t: f"C{i % 10}" for i, t in enumerate(types)}
     fig, (roc, time) = plt.subplots(1, 2, figsize=(13, 7.5), gridspec_kw={"width_ratios": [1.25, 1]})

@@ -13,9 +13,9 @@ promise, for every input hypothesis generates:
   exactly as the one that saved it.
 
 The strategies (:func:`plans`, :func:`answer_texts`, :func:`count_sequences`,
-:func:`progress_plans`...) need hypothesis, an optional extra: ``pip install
-progress-monitor[testing]``. This package is never imported by ``import progress_monitor``, and
-the strategies load only when first used. Example test::
+:func:`progress_plans`...) need hypothesis, the ``testing`` extra (``pip install -e ".[testing]"``
+from a clone). This package is never imported by ``import progress_monitor``, and the strategies
+load only when first used. Example test::
 
     from hypothesis import given
     from progress_monitor import MonitorConfig

@@ -14,12 +14,12 @@
 
 from __future__ import annotations
 
+from progress_monitor._extras import install_hint
+
 try:
     from hypothesis import strategies as st
 except ImportError:  # pragma: no cover - exercised in a subprocess test
-    raise ImportError(
-        "progress_monitor.testing needs hypothesis: pip install progress-monitor[testing]"
-    ) from None
+    raise ImportError(f"progress_monitor.testing needs hypothesis: {install_hint('testing')}") from None
 
 from progress_monitor.formatter import format_plan
 from progress_monitor.plan import (
