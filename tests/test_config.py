@@ -154,7 +154,7 @@ def test_a_saved_config_of_the_first_format_loads_unchanged(tmp_path):
         '"stagnation": {"enabled": false, "window": 8, "tolerance": 0.0, "on_missing": "skip"}, '
         '"rewind": {"enabled": true, "mode": "instruction", "instruction": "return to initial position", '
         '"steps": 3, "cooldown": 0, "max_rewinds": null, "replay_horizon": 24, "replay_gripper": "hold"}, '
-        '"combine": "any", "parse": "strict"}'
+        '"combine": "any", "parse": "lenient"}'
     )
     path = tmp_path / "old.json"
     path.write_text(old)

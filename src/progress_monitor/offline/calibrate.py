@@ -44,7 +44,7 @@ from progress_monitor.offline.calibration_picks import (
     rows_metrics,
     split_of,
 )
-from progress_monitor.offline.logs import Episode
+from progress_monitor.offline.logs import Episode, recorded_rewinds
 from progress_monitor.offline.metrics import DetectionMetrics
 from progress_monitor.offline.replay import replay_episode
 
@@ -75,11 +75,8 @@ def build_chains(grid: CalibrationGrid, base: MonitorConfig) -> dict[str, list[t
 
 
 def has_rewinds(episode: Episode) -> bool:
-    """Whether the recording monitor rewound in ``episode`` (answers under a rewind, or a start)."""
-    return any(
-        q.rewinding or bool(q.decision is not None and q.decision.get("rewind_started"))
-        for q in episode.queries
-    )
+    """Whether the recording monitor rewound in ``episode`` (a :func:`recorded_rewinds` start)."""
+    return bool(recorded_rewinds(episode))
 
 
 @dataclass(frozen=True, slots=True)
