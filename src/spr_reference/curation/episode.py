@@ -138,6 +138,9 @@ class Episode:
             codes (:mod:`spr_reference.curation.depth`).
         wrist_frames: ``(T, H, W, 3)`` uint8 wrist camera images, or ``None``; stored beside the
             frames in the records.
+        gripper_width: ``(T,)`` distance between the fingers in metres (Panda: the two finger
+            joints' ``q[0] - q[1]``), or ``None``; tells a grasp that held something from one that
+            closed on nothing (:mod:`spr_reference.curation.regrasp`).
 
     Example:
         >>> ep = Episode("demo_0", "lift the cube", np.zeros((4, 7)), grip_pixels=np.zeros((4, 2)))
@@ -157,6 +160,7 @@ class Episode:
     meta: dict[str, Any] = field(default_factory=dict)
     depth: NDArray[np.floating[Any]] | None = None
     wrist_frames: NDArray[np.uint8] | None = None
+    gripper_width: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         actions = _array(self, "actions", self.actions, 2)
@@ -202,6 +206,9 @@ class Episode:
             object.__setattr__(
                 self, "grip_positions", self._check_length("grip_positions", positions, length)
             )
+        if self.gripper_width is not None:
+            width = _array(self, "gripper_width", self.gripper_width, 1)
+            object.__setattr__(self, "gripper_width", self._check_length("gripper_width", width, length))
         if not isinstance(self.instruction, str) or not self.instruction.strip():
             self._fail(f"instruction must be a non-empty string, actual value: {self.instruction!r}")
 

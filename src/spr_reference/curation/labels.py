@@ -76,7 +76,9 @@ class FrameLabels:
     Attributes:
         frames: ``(N,)`` source frame index of each training frame (images come from there).
         count: ``(N,)`` remaining subtask count.
-        first: ``(N,)`` index of the first remaining subtask.
+        first: ``(N,)`` index of the first remaining subtask; frame ``i``'s remaining subtasks are
+            ``first[i] .. first[i] + count[i] - 1`` (a demo with re-grasps lists its subtasks once
+            per attempt, :mod:`spr_reference.curation.regrasp`).
         subtask_points: ``(n, 2)`` completion points on the grid.
         descriptions: ``n`` descriptions (``None`` entries only in points-only data).
         trajectory: ``(N, max_points, 2)`` trajectory targets; rows past ``trajectory_length`` repeat
@@ -122,7 +124,7 @@ class FrameLabels:
                 out.append(
                     Plan(
                         count=counts[i],
-                        subtasks=tuple(subtasks[firsts[i] :]),
+                        subtasks=tuple(subtasks[firsts[i] : firsts[i] + counts[i]]),
                         trajectory=trajectory,
                         actions=actions,
                     )

@@ -30,8 +30,14 @@ from spr_reference.curation.descriptions import Describer, TemplateDescriber
 from spr_reference.curation.episode import Episode
 from spr_reference.curation.errors import CurationError
 from spr_reference.curation.labels import FrameLabels, LabelConfig, compute_labels
+from spr_reference.curation.regrasp import (
+    RegraspSegmenter,
+    initial_ends,
+    labels_with_retries,
+    retry_boundaries,
+)
 from spr_reference.curation.rewind import RewindConfig, rewind_labels
-from spr_reference.curation.segmentation import GripperSegmenter, Segment, Segmenter, check_segments
+from spr_reference.curation.segmentation import Segment, Segmenter, check_segments
 from spr_reference.curation.smoothing import (
     JumpOutlierFilter,
     SegmentMedianFilter,
@@ -157,7 +163,8 @@ class CurationPipeline:
     """Composed curation strategies; every step is replaceable.
 
     Args:
-        segmenter: where subtasks complete (default: debounced gripper transitions).
+        segmenter: where subtasks complete (default: debounced gripper transitions, failed
+            grasp attempts folded into the subtask they retry).
         describer: what each subtask is called (default: task templates; annotations win).
         track_source: the gripper's grid track (default: the exact projection).
         smoother: track cleaning (default: :func:`default_smoother`).
@@ -167,7 +174,7 @@ class CurationPipeline:
             applies only to episodes that have ``depth`` (others curate exactly as without it).
     """
 
-    segmenter: Segmenter = field(default_factory=GripperSegmenter)
+    segmenter: Segmenter = field(default_factory=RegraspSegmenter)
     describer: Describer = field(default_factory=TemplateDescriber)
     track_source: TrackSource = field(default_factory=ProjectedTrack)
     smoother: TrackSmoother = field(default_factory=default_smoother)
@@ -183,22 +190,29 @@ class CurationPipeline:
         if self.labels.variant == "full":
             segments = self.describer.describe(episode, segments)
         ends = np.array([s.end for s in segments], dtype=np.int64)
+        retried = any(s.retries for s in segments)
         raw = np.asarray(self.track_source.track(episode), dtype=np.float64)
         if raw.shape != (episode.length, 2):
             raise CurationError(
                 f"the track must have shape ({episode.length}, 2), actual: {raw.shape}", demo=demo
             )
         try:
-            parts = np.searchsorted(ends, np.arange(episode.length), side="left")
+            bounds = retry_boundaries(segments) if retried else ends
+            parts = np.searchsorted(bounds, np.arange(episode.length), side="left")
             track = self.smoother.smooth(fill_missing(raw), parts)
         except ValueError as err:
             raise CurationError(f"gripper track: {err}", demo=demo) from None
         points = discretise(track)
         descriptions = tuple(s.description for s in segments)
-        trajectory_ends = ends[-1:] if self.labels.variant == "baseline" else ends
-        forward = compute_labels(
-            points, ends, descriptions, episode.actions, self.labels, trajectory_ends=trajectory_ends
-        )
+        baseline = self.labels.variant == "baseline"
+        if retried:  # re-grasps: the count rises again where a failed attempt lost the object
+            forward = labels_with_retries(points, segments, episode.actions, self.labels, baseline=baseline)
+            ends = initial_ends(segments)  # the rewind plays back the approach to the first attempt
+        else:
+            trajectory_ends = ends[-1:] if baseline else ends
+            forward = compute_labels(
+                points, ends, descriptions, episode.actions, self.labels, trajectory_ends=trajectory_ends
+            )
         rewind = None
         if self.rewind is not None:
             rewind = rewind_labels(points, ends, descriptions, episode.actions, self.labels, self.rewind)

@@ -16,7 +16,25 @@ from numpy.typing import NDArray
 from spr_reference.curation.episode import Episode
 from spr_reference.curation.errors import CurationError
 
-__all__ = ["GripperSegmenter", "Segment", "Segmenter", "check_segments", "debounced_transitions"]
+__all__ = ["GripperSegmenter", "Retry", "Segment", "Segmenter", "check_segments", "debounced_transitions"]
+
+
+@dataclass(frozen=True, slots=True)
+class Retry:
+    """A failed attempt at a subtask, before the attempt that completed it.
+
+    Args:
+        end: the frame the attempt completed the subtask (a grasp: the gripper closed).
+        regress: the first frame where the subtask is ahead again (the object was lost); the
+            frames ``end + 1 .. regress - 1`` count the subtask as done.
+
+    Example:
+        >>> Retry(27, 44).regress
+        44
+    """
+
+    end: int
+    regress: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,6 +47,8 @@ class Segment:
         description: what the subtask does, or ``None`` to take one from the task's templates.
         kind: ``"grasp"``, ``"release"``, ``"hold"`` (ends with the episode, gripper still closed) or
             ``"annotated"``; templates use it.
+        retries: failed attempts at this subtask before ``end``, in time order (re-grasps,
+            :mod:`spr_reference.curation.regrasp`); each lies in ``start .. end``.
 
     Example:
         >>> Segment(0, 41, kind="grasp").end
@@ -39,6 +59,7 @@ class Segment:
     end: int
     description: str | None = None
     kind: str = "annotated"
+    retries: tuple[Retry, ...] = ()
 
 
 @runtime_checkable
@@ -156,4 +177,14 @@ def check_segments(segments: tuple[Segment, ...], length: int, demo: str | None 
                 demo=demo,
                 frame=seg.start,
             )
+        after = seg.start - 1
+        for j, retry in enumerate(seg.retries):
+            if not after < retry.end < retry.regress <= seg.end:
+                raise CurationError(
+                    f"retry {j} of segment {i} must satisfy {after} < end < regress <= {seg.end}, "
+                    f"actual: end {retry.end}, regress {retry.regress}",
+                    demo=demo,
+                    frame=retry.end if 0 <= retry.end < length else None,
+                )
+            after = retry.regress - 1
         previous_end = seg.end
