@@ -5,6 +5,7 @@ this module only maps a validated :class:`~spr_reference.sim.recording.Demo` ont
 grip pixels from ``obs/grip_pixel`` (``-1`` = off-screen becomes NaN), frames from
 ``obs/agentview_image``, metric depth maps from ``obs/agentview_depth`` (as stored, float16) and wrist frames
 from ``obs/eye_in_hand_image`` when recorded, the gripper signal from the gripper command ``actions[:, 6]``,
+the finger gap from ``obs/gripper_qpos`` (``q[0] - q[1]``),
 and the task's goals from the recorded task settings (robosuite tasks by name; LIBERO tasks from the
 goal section of their BDDL file).
 """
@@ -21,7 +22,12 @@ import numpy as np
 
 from spr_reference.curation.episode import Episode, GoalSpec, TaskStructure
 
-__all__ = ["episode_from_demo", "read_hdf5_episodes", "task_structure_from_settings"]
+__all__ = [
+    "episode_from_demo",
+    "read_hdf5_episodes",
+    "task_structure_from_bddl",
+    "task_structure_from_settings",
+]
 
 _ROBOSUITE_GOALS: Final[dict[str, tuple[GoalSpec, ...]]] = {
     "Lift": (GoalSpec("lift", "red cube"),),
@@ -46,7 +52,17 @@ def task_structure_from_settings(env_args: Mapping[str, Any]) -> TaskStructure |
     if not bddl or not os.path.isfile(bddl):
         return None
     with open(bddl, encoding="utf-8") as fh:
-        match = _GOAL_SECTION.search(fh.read())
+        return task_structure_from_bddl(fh.read())
+
+
+def task_structure_from_bddl(text: str) -> TaskStructure | None:
+    """The goals of a LIBERO BDDL problem, or ``None`` when they are not all ``On``/``In``.
+
+    Example:
+        >>> task_structure_from_bddl("(:goal (And (On akita_black_bowl_1 plate_1)))").goals
+        (GoalSpec(relation='on', obj='akita black bowl', target='plate'),)
+    """
+    match = _GOAL_SECTION.search(text)
     if match is None:
         return None
     from spr_reference.sim.expert import describe  # the harness's own object naming
@@ -81,6 +97,7 @@ def episode_from_demo(
         meta={"source": source, "task": task_name, "init_state": demo.init_state, "success": demo.success},
         depth=demo.obs.get(DEPTH_KEY),
         wrist_frames=demo.obs.get(WRIST_KEY),
+        gripper_width=demo.obs["gripper_qpos"][:, 0] - demo.obs["gripper_qpos"][:, 1],
     )
 
 

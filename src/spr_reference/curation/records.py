@@ -32,7 +32,7 @@ import io
 import json
 import logging
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -137,7 +137,9 @@ def write_records(
     """Curate ``episodes`` into shards under ``out_dir``, resuming a previous run.
 
     Args:
-        episodes: the demonstrations, in a fixed order (it decides the shards).
+        episodes: the demonstrations, in a fixed order (it decides the shards); a lazy sequence
+            with ``demo_ids`` (:class:`~spr_reference.curation.sources.LazyEpisodes`) streams,
+            loading a demo only when its shard is written.
         out_dir: output folder (created).
         pipeline: the curation pipeline.
         settings: JSON-ready settings that must match to resume (recorded in the manifest).
@@ -169,16 +171,14 @@ def write_records(
     n_shards = (len(episodes) + demos_per_shard - 1) // demos_per_shard
     written = skipped = records = 0
     bar = tqdm(total=len(episodes), desc="curate", unit="demo", disable=not progress)
-    for s in range(n_shards):
-        batch = episodes[s * demos_per_shard : (s + 1) * demos_per_shard]
-        name = f"shard-{s:05d}"
-        demos = [ep.demo_id for ep in batch]
-        entry = manifest["shards"].get(name)
-        if entry is not None and _shard_complete(out, entry, demos):
-            skipped += 1
-            bar.update(len(batch))
-            bar.set_postfix(shards=f"{written} new, {skipped} resumed")
-            continue
+
+    def resumed(batch: Sequence[Episode]) -> None:
+        nonlocal skipped
+        skipped += 1
+        bar.update(len(batch))
+        bar.set_postfix(shards=f"{written} new, {skipped} resumed")
+
+    for name, batch, demos in pending_shards(episodes, demos_per_shard, out, manifest, resumed):
         lines: list[str] = []
         images: list[NDArray[np.uint8]] = []
         wrists: list[NDArray[np.uint8]] = []
@@ -247,6 +247,32 @@ def write_records(
         _atomic_write(out / MANIFEST, text.encode())
     left_out = tuple(d for entry in manifest["shards"].values() for d in entry.get("skipped", {}))
     return WriteSummary(written, skipped, records, left_out)
+
+
+def pending_shards(
+    episodes: Sequence[Episode],
+    demos_per_shard: int,
+    out: Path,
+    manifest: dict[str, Any],
+    resumed: Callable[[Sequence[Episode]], None],
+) -> Iterator[tuple[str, Sequence[Episode], list[str]]]:
+    """``(name, batch, demo ids)`` of each shard still to write; ``resumed(batch)`` is called for
+    each shard the manifest lists complete (same demos, files of the same size and hash)."""
+    for s in range((len(episodes) + demos_per_shard - 1) // demos_per_shard):
+        batch = episodes[s * demos_per_shard : (s + 1) * demos_per_shard]
+        name = f"shard-{s:05d}"
+        demos = _demo_ids(batch)
+        entry = manifest["shards"].get(name)
+        if entry is not None and _shard_complete(out, entry, demos):
+            resumed(batch)
+            continue
+        yield name, batch, demos
+
+
+def _demo_ids(batch: Sequence[Episode]) -> list[str]:
+    """The ids of a batch; a lazy sequence (``demo_ids``, e.g. a source's) tells them unloaded."""
+    ids = getattr(batch, "demo_ids", None)
+    return list(ids) if ids is not None else [ep.demo_id for ep in batch]
 
 
 def _jsonl(lines: list[str]) -> bytes:
