@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, cast
 
 from spr_reference.curation.depth import DEPTH_FAR, DEPTH_NEAR
+from spr_reference.curation.sources.cli import add_source_arguments, run_sources, wants_sources
 
 __all__ = ["add_curate_parser", "build_pipeline", "run_curate"]
 
@@ -26,7 +27,9 @@ _log = logging.getLogger("spr.curate")
 def add_curate_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``curate`` subcommand to an ``argparse`` subparsers object."""
     p = subparsers.add_parser("curate", help="turn demonstrations into SPR training records")
-    p.add_argument("demos", type=Path, help="harness demonstration file (.hdf5)")
+    p.add_argument(
+        "demos", type=Path, help="demonstrations: a harness, LIBERO or no-noops .hdf5, or a folder"
+    )
     p.add_argument("out", type=Path, help="output folder for the record shards")
     p.add_argument(
         "--variant",
@@ -101,6 +104,7 @@ def add_curate_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--preview", type=int, default=0, metavar="N", help="also write N PNG previews to OUT/preview"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_source_arguments(p)
     p.set_defaults(handler=run_curate)
     return cast(argparse.ArgumentParser, p)
 
@@ -111,12 +115,13 @@ def build_pipeline(args: argparse.Namespace, episodes: list[Any]) -> Any:
     from spr_reference.curation.depth import DepthCodes
     from spr_reference.curation.labels import LabelConfig
     from spr_reference.curation.pipeline import CurationPipeline
+    from spr_reference.curation.regrasp import RegraspSegmenter
     from spr_reference.curation.rewind import RewindConfig
     from spr_reference.curation.segmentation import GripperSegmenter
     from spr_reference.curation.smoothing import JumpOutlierFilter, SegmentMedianFilter, compose
     from spr_reference.curation.track import ImageTrack, ProjectedTrack, TemplateLocator
 
-    segmenter: Any = GripperSegmenter(min_duration=args.min_duration)
+    segmenter: Any = RegraspSegmenter(GripperSegmenter(min_duration=args.min_duration))
     if args.annotations is not None:
         segmenter = AnnotationSegmenter(load_annotations(args.annotations))
     track: Any = ProjectedTrack()
@@ -185,6 +190,8 @@ def run_curate(args: argparse.Namespace) -> int:
     try:
         if args.overwrite and args.out.exists():
             shutil.rmtree(args.out)
+        if wants_sources(args):  # LIBERO, no-noops or LeRobot input, or SPRVLA output
+            return run_sources(args)
         episodes = read_hdf5_episodes(args.demos, include_failed=args.include_failed)
         if episodes and all(ep.frames is None for ep in episodes):
             _log.warning(
