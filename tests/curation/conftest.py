@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -29,3 +30,14 @@ def sim_demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
     status = main(["collect", "--task", "lift", "--episodes", "2", "--out", str(path), "--quiet"])
     assert status == 0
     return path
+
+
+@pytest.fixture(scope="session")
+def libero_datasets(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """LIBERO-release, no-noops and LeRobot v2.1/v3.0 datasets of ``libero_spatial/0`` made by the
+    harness: a demo cut short (its replay fails) and one that re-grasps (``libero_fixtures``)."""
+    pytest.importorskip("robosuite")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from .libero_fixtures import make_datasets
+
+    return make_datasets(tmp_path_factory.mktemp("libero_datasets"))

@@ -75,8 +75,8 @@ class TemplateDescriber:
     def describe(self, episode: Episode, segments: tuple[Segment, ...]) -> tuple[Segment, ...]:
         """``segments`` with descriptions (see the class docstring)."""
         missing = [i for i, s in enumerate(segments) if s.description is None]
-        if not missing:
-            return segments
+        if not missing and (segments or episode.task is None or not episode.task.goals):
+            return segments  # annotated (a demo with goals but no subtask at all is refused below)
         out = list(segments)
         if episode.task is None or not episode.task.goals:
             generic = dict(self.generic)

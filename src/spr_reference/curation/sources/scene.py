@@ -25,6 +25,7 @@ __all__ = [
     "Scenes",
     "libero_task_by_instruction",
     "libero_task_by_name",
+    "scene_camera_model",
     "suite_tasks",
     "task_structure_of",
 ]
@@ -94,6 +95,20 @@ def task_structure_of(task: str) -> TaskStructure | None:
     return task_structure_from_settings({"task": get_task(task).to_dict()})
 
 
+@functools.cache
+def scene_camera_model(task: str, camera: str = "agentview") -> Any:
+    """The harness :class:`~spr_reference.sim.camera.CameraModel` of ``camera`` in ``task``'s scene,
+    read from an env built once per task and process (the camera is fixed in the world)."""
+    from spr_reference.sim.env import EnvConfig, make_env
+
+    env = make_env(task, EnvConfig(camera=camera))
+    try:
+        env.reset(0, render=False)
+        return env.camera_model()
+    finally:
+        env.close()
+
+
 @runtime_checkable
 class Scenes(Protocol):
     """What the sources need to know about LIBERO scenes (the harness answers; tests fake it)."""
@@ -122,7 +137,8 @@ class Scenes(Protocol):
 class LiberoScenes:
     """The installed LIBERO benchmark and the harness: task lookups and each scene's camera.
 
-    The camera of a task is read once from a harness env built for it, then kept.
+    The camera of a task is read once from a harness env built for it, then kept
+    (:func:`scene_camera_model`).
 
     Args:
         camera: the camera name in the scene (LIBERO's policy camera is ``agentview``).
@@ -135,7 +151,6 @@ class LiberoScenes:
 
     def __init__(self, camera: str = "agentview") -> None:
         self.camera_name = camera
-        self._models: dict[str, Any] = {}
 
     def task_by_name(self, name: str, suites: Iterable[str] | None = None) -> str | None:
         """See :func:`libero_task_by_name`."""
@@ -157,16 +172,7 @@ class LiberoScenes:
 
     def camera_model(self, task: str) -> Any:
         """The harness :class:`~spr_reference.sim.camera.CameraModel` of ``task``'s camera."""
-        if task not in self._models:
-            from spr_reference.sim.env import EnvConfig, make_env
-
-            env = make_env(task, EnvConfig(camera=self.camera_name))
-            try:
-                env.reset(0, render=False)
-                self._models[task] = env.camera_model()
-            finally:
-                env.close()
-        return self._models[task]
+        return scene_camera_model(task, self.camera_name)
 
     def camera(self, task: str, width: int, height: int) -> CameraProjection:
         """See :class:`Scenes`."""
