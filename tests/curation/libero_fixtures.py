@@ -21,13 +21,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .dataset_writers import (
-    LeRobotEpisode,
     LiberoDemo,
     write_lerobot_v21,
     write_lerobot_v30,
     write_libero_hdf5,
     write_nonoops_hdf5,
 )
+from .synthetic_sources import lerobot_episode
 
 TASK = "libero_spatial/0"
 CAP_INDEX = 5  # create_dataset.py:123: "cap_index = 5", the first steps are not recorded
@@ -160,18 +160,6 @@ def regenerate_no_noops(env: Any, raw: LiberoDemo, size: int = 256) -> LiberoDem
     return frames.demo(actions, states, robot_states)
 
 
-def to_lerobot(demo: LiberoDemo, instruction: str) -> LeRobotEpisode:
-    """As openpi's convert_libero_data_to_lerobot.py stores a no-noops demo: turned 180 degrees,
-    state = end-effector position, axis-angle, finger positions (8)."""
-    return LeRobotEpisode(
-        image=np.ascontiguousarray(demo.agentview[:, ::-1, ::-1]),
-        wrist=np.ascontiguousarray(demo.eye_in_hand[:, ::-1, ::-1]),
-        state=np.c_[demo.ee_pos, demo.ee_ori, demo.gripper_states].astype(np.float32),
-        actions=demo.actions.astype(np.float32),
-        task=instruction,
-    )
-
-
 def make_datasets(root: Path) -> dict[str, Any]:
     """The four datasets under ``root`` and the demos they hold (with their test extras)."""
     from spr_reference.sim import make_env
@@ -208,7 +196,7 @@ def make_datasets(root: Path) -> dict[str, Any]:
     nonoops = root / "libero_spatial_no_noops" / f"{name}_demo.hdf5"
     nonoops.parent.mkdir(parents=True)
     write_nonoops_hdf5(nonoops, kept)
-    episodes = [to_lerobot(d, spec.instruction) for d in kept.values()]
+    episodes = [lerobot_episode(d, spec.instruction) for d in kept.values()]  # openpi's conversion
     write_lerobot_v21(root / "lerobot_v21", episodes)
     write_lerobot_v30(root / "lerobot_v30", episodes)
     return {
