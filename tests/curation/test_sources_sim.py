@@ -59,6 +59,8 @@ def test_no_noops_frames_pair_with_the_state_before_their_action(libero_datasets
     ep = source.load(refs[0])
     np.testing.assert_array_equal(ep.actions, demo.actions)
     # states[0] is the original demo's, from before the 10 settling steps (regenerate:145-149)
+    env.set_state(demo.states[0])
+    assert not np.array_equal(env.render(size=256), ep.frames[0])
     for j in (1, 40, ep.length - 1):
         env.set_state(demo.states[j])
         np.testing.assert_array_equal(env.render(size=256), ep.frames[j])

@@ -9,8 +9,10 @@ composed by :class:`CurationPipeline`::
     write_records(episodes, "out/", CurationPipeline(), settings={})
 
 Needs numpy; ``tqdm`` to write records, ``matplotlib`` for previews, ``h5py`` and the harness for
-HDF5 input. The record format and the reader are in :mod:`spr_reference.curation.records`; see
-``docs/curation.md``.
+HDF5 input. The datasets people already have (LIBERO HDF5, LeRobot) are read by
+:mod:`spr_reference.curation.sources`; SPRVLA's parquet layout is written by
+:mod:`spr_reference.curation.sprvla`. The record format and the reader are in
+:mod:`spr_reference.curation.records`; see ``docs/curation.md``.
 """
 
 from spr_reference.curation.annotations import (
@@ -36,8 +38,9 @@ from spr_reference.curation.labels import VARIANTS, FrameLabels, LabelConfig, co
 from spr_reference.curation.pipeline import CuratedEpisode, CurationPipeline, CurationRecord, default_smoother
 from spr_reference.curation.preview import draw_plan, write_previews
 from spr_reference.curation.records import Record, RecordDataset, WriteSummary, iter_records, write_records
+from spr_reference.curation.regrasp import RegraspSegmenter
 from spr_reference.curation.rewind import RewindConfig, reverse_actions
-from spr_reference.curation.segmentation import GripperSegmenter, Segment, Segmenter
+from spr_reference.curation.segmentation import GripperSegmenter, Retry, Segment, Segmenter
 from spr_reference.curation.smoothing import (
     JumpOutlierFilter,
     SegmentMedianFilter,
@@ -75,6 +78,8 @@ __all__ = [
     "ProjectedTrack",
     "Record",
     "RecordDataset",
+    "RegraspSegmenter",
+    "Retry",
     "RewindConfig",
     "Segment",
     "SegmentMedianFilter",

@@ -268,8 +268,17 @@ class LeRobotSource:
             frames = np.stack(images)
         else:
             path, start = self._video(ref.where, key)
-            frames = decode_frames(path, start + float(data["timestamp"][0]), n, self.fps)
+            frames = decode_frames(path, start + float(data["timestamp"][0]), n, self.fps, self._size(key))
         return to_policy_frames(frames, self.orientation)
+
+    def _size(self, key: str) -> tuple[int, int]:
+        """``(height, width)`` of a camera feature (``shape`` is HWC, or CHW when ``names`` say so)."""
+        feature = self.features[key]
+        shape = [int(v) for v in feature.get("shape", ())]
+        names = [str(n).lower() for n in feature.get("names") or []]
+        if len(shape) != 3:
+            raise SourceError(str(self.root / "meta" / "info.json"), f"feature {key!r} needs a 3-D shape")
+        return (shape[1], shape[2]) if names[:1] and names[0].startswith("channel") else (shape[0], shape[1])
 
     def load(self, ref: DemoRef) -> Episode:
         """One episode in the harness orientation (see the module docstring)."""

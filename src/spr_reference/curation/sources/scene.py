@@ -95,10 +95,14 @@ def task_structure_of(task: str) -> TaskStructure | None:
     return task_structure_from_settings({"task": get_task(task).to_dict()})
 
 
-@functools.cache
 def scene_camera_model(task: str, camera: str = "agentview") -> Any:
     """The harness :class:`~spr_reference.sim.camera.CameraModel` of ``camera`` in ``task``'s scene,
     read from an env built once per task and process (the camera is fixed in the world)."""
+    return _camera_model(task, camera)
+
+
+@functools.cache
+def _camera_model(task: str, camera: str) -> Any:
     from spr_reference.sim.env import EnvConfig, make_env
 
     env = make_env(task, EnvConfig(camera=camera))
