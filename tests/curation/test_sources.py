@@ -351,3 +351,11 @@ def test_lazy_episodes_stream_and_a_resume_loads_nothing(tmp_path: Path) -> None
         episodes, tmp_path / "out", CurationPipeline(), settings={}, demos_per_shard=1, progress=False
     )
     assert (again.written, again.skipped, CountingSource.loads) == (0, 3, 3)
+
+
+def test_source_errors_pickle() -> None:
+    import pickle
+
+    err = SourceError("a.hdf5", "missing dataset 'actions'", demo="demo_0", frame=3)
+    back = pickle.loads(pickle.dumps(err))
+    assert (str(back), back.path, back.demo, back.frame) == (str(err), "a.hdf5", "demo_0", 3)

@@ -58,17 +58,15 @@ class SourceError(CurationError):
 
     def __init__(self, path: str, detail: str, *, demo: str | None = None, frame: int | None = None) -> None:
         self.path = path
+        self.source_detail = detail
         super().__init__(f"{path}: {detail}", demo=demo, frame=frame)
 
     def __reduce__(self) -> tuple[object, ...]:
-        return (_rebuild, (self.path, self.detail, self.demo, self.frame))
+        return (_rebuild, (self.path, self.source_detail, self.demo, self.frame))
 
 
 def _rebuild(path: str, detail: str, demo: str | None, frame: int | None) -> SourceError:
-    prefix = f"{path}: "
-    return SourceError(
-        path, detail[len(prefix) :] if detail.startswith(prefix) else detail, demo=demo, frame=frame
-    )
+    return SourceError(path, detail, demo=demo, frame=frame)
 
 
 def _check_orientation(orientation: str) -> None:
