@@ -36,6 +36,7 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
+from progress_monitor._extras import install_hint
 from spr_reference.curation.episode import Episode
 from spr_reference.curation.sources.base import DemoRef, SourceError, _check_orientation, to_policy_frames
 from spr_reference.curation.sources.scene import LiberoScenes, Scenes
@@ -54,9 +55,7 @@ def _pyarrow() -> tuple[Any, Any]:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
-        raise ImportError(
-            "reading LeRobot datasets needs pyarrow: pip install progress-monitor[data]"
-        ) from None
+        raise ImportError(f"reading LeRobot datasets needs pyarrow: {install_hint('data')}") from None
     return pa, pq
 
 

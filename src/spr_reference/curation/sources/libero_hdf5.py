@@ -40,6 +40,7 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
+from progress_monitor._extras import install_hint
 from spr_reference.curation.episode import Episode, TaskStructure
 from spr_reference.curation.hdf5 import task_structure_from_bddl
 from spr_reference.curation.sources.base import DemoRef, SourceError, to_policy_frames
@@ -72,7 +73,7 @@ def _h5py() -> Any:
     try:
         import h5py
     except ImportError:
-        raise ImportError("reading LIBERO HDF5 needs h5py: pip install progress-monitor[data]") from None
+        raise ImportError(f"reading LIBERO HDF5 needs h5py: {install_hint('data')}") from None
     return h5py
 
 

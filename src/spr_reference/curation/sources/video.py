@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from progress_monitor._extras import install_hint
 from spr_reference.curation.sources.base import SourceError
 
 __all__ = ["decode_frames"]
@@ -26,9 +27,7 @@ def _ffmpeg() -> str:
     try:
         import imageio_ffmpeg
     except ImportError:
-        raise ImportError(
-            "decoding LeRobot videos needs imageio-ffmpeg: pip install progress-monitor[data]"
-        ) from None
+        raise ImportError(f"decoding LeRobot videos needs imageio-ffmpeg: {install_hint('data')}") from None
     exe: Any = imageio_ffmpeg.get_ffmpeg_exe()
     return str(exe)
 
