@@ -9,6 +9,9 @@ Latency is measured for a *full* answer of the default spec (count 2, two descri
 a 5-point trajectory, an 8 x 7 action chunk: the decoder follows that answer, doing exactly the
 network calls greedy decoding does) and for the answer an untrained network writes. The network
 weights are random: the time does not depend on their values, only on the answer's length.
+``reference_full_answer_*`` is the same answer from the decoder as it was before its fast path
+(:mod:`spr_reference.model.decoding_reference`), run alternately with the fast one in the same
+loop; ``full_answer_speedup`` is the ratio of their median CPU times.
 ``*_cpu_ms`` is process CPU time: on a shared machine wall time also counts the waits for a core.
 The load average at the start is reported, since other jobs change the wall times a lot.
 """
@@ -31,6 +34,7 @@ from spr_reference.model.checkpoint import save_checkpoint
 from spr_reference.model.config import ModelConfig, TrainConfig
 from spr_reference.model.data import ActionStats, synthetic_samples
 from spr_reference.model.decoding import greedy_decode
+from spr_reference.model.decoding_reference import reference_decode_answer
 from spr_reference.model.grammar import Grammar
 from spr_reference.model.network import SPRNet
 from spr_reference.model.policy import SPRPolicy
@@ -74,11 +78,17 @@ def main() -> None:
     timings: dict[str, list[float]] = {
         "full_answer_ms": [],
         "full_answer_cpu_ms": [],
+        "reference_full_answer_ms": [],
+        "reference_full_answer_cpu_ms": [],
         "untrained_answer_ms": [],
         "policy_call_ms": [],
     }
     lengths = {}
     for _ in range(args.queries):
+        t0, c0 = time.perf_counter(), time.process_time()
+        old = reference_decode_answer(policy.net, grammar, image, instr, follow=target).ids
+        timings["reference_full_answer_cpu_ms"].append(1e3 * (time.process_time() - c0))
+        timings["reference_full_answer_ms"].append(1e3 * (time.perf_counter() - t0))
         t0, c0 = time.perf_counter(), time.process_time()
         ids = greedy_decode(policy.net, grammar, image, instr, follow=target)
         t1 = time.perf_counter()
@@ -91,13 +101,18 @@ def main() -> None:
         timings["untrained_answer_ms"].append(1e3 * (t2 - t1))
         timings["policy_call_ms"].append(1e3 * (t3 - t2))
         lengths = {"full_answer_tokens": len(ids), "untrained_answer_tokens": len(free)}
-    assert ids == target
+    assert ids == target == old
     for name, values in timings.items():
         report[name] = {
             "median": round(statistics.median(values), 2),
             "p90": round(sorted(values)[int(0.9 * len(values))], 2),
         }
     report.update(lengths)
+    report["full_answer_speedup"] = round(
+        statistics.median(timings["reference_full_answer_cpu_ms"])
+        / statistics.median(timings["full_answer_cpu_ms"]),
+        2,
+    )
     report["network_calls_full_answer"] = sum(grammar.walk(target)[1])
 
     data = encode_samples(samples, tok, grammar, stats, "full")

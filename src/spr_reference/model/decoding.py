@@ -8,6 +8,14 @@ call, so the number of network calls is the number of real choices.
 :func:`decode_answer` also reports the probability the network gave the count it chose (the
 softmax over the allowed count tokens at that step); :func:`greedy_decode` returns the ids only.
 Both take the same tokens: the probability is read off, never used to choose.
+
+Each network call is a few dozen tiny tensor operations, so their Python and dispatch overhead
+is most of an answer's time. The decoder therefore runs the decoder blocks itself, from the
+weights fetched once per answer, with the same kernels on tensors of the same shapes as
+:meth:`SPRNet.extend` (the ids come out bit for bit the same, see
+:mod:`spr_reference.model.decoding_reference`); it takes the grammar's precomputed
+:class:`~spr_reference.model.grammar.TokenSet` at each position and the argmax over the
+allowed id range of the logits, without masking the whole vocabulary.
 """
 
 from __future__ import annotations
@@ -16,9 +24,10 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 import torch
+import torch.nn.functional as F
 
-from spr_reference.model.grammar import COUNT, Grammar
-from spr_reference.model.network import SPRNet
+from spr_reference.model.grammar import COUNT, Grammar, TokenSet
+from spr_reference.model.network import KVCache, SPRNet
 from spr_reference.model.tokenizer import BOS, EOS
 
 __all__ = ["DecodedAnswer", "decode_answer", "greedy_decode"]
@@ -50,6 +59,77 @@ def greedy_decode(
     return decode_answer(net, grammar, image, instruction, wrist, follow=follow).ids
 
 
+class _Blocks:
+    """The decoder blocks of one network as plain tensors, run on one sequence with a cache.
+
+    The maths is :class:`~spr_reference.model.network.Block`'s, op for op: the same kernels
+    (``addmm`` with the transposed weight, as ``F.linear`` calls it) on tensors of the same
+    shapes and layouts, so the same bits, without the module machinery around each call.
+    """
+
+    def __init__(self, net: SPRNet, cache: KVCache) -> None:
+        self.cache = cache
+        self.layers = [
+            (b.ln1.weight, b.ln1.bias, b.ln1.eps, b.qkv.weight.t(), b.qkv.bias, b.out.weight.t(), b.out.bias,
+             b.ln2.weight, b.ln2.bias, b.ln2.eps, b.mlp[0].weight.t(), b.mlp[0].bias, b.mlp[2].weight.t(),
+             b.mlp[2].bias, cache.kv[i], cache.k[i], cache.v[i])
+            for i, b in enumerate(net.blocks)
+        ]  # fmt: skip
+        self.heads = net.config.heads
+        self.dropout = net.config.dropout if net.training else 0.0
+        self.embed = net.embed.weight
+        self.head_weight = net.embed.weight.t()
+        self.slot = net.slot.weight
+        self.pos = net.answer_pos
+        self.segment = net.segment[3]
+        ln = net.ln
+        self.head = (ln.weight, ln.bias, ln.eps)
+
+    def logits(self, ids: list[int], slots: list[int], start: int) -> torch.Tensor:
+        """The logits ``(V,)`` after answer tokens ``ids`` (with ``slots``) at positions ``start..``."""
+        n = len(ids)
+        if n == 1:  # the usual step; the same values as embedding lookups of (1, 1) id tensors
+            x = self.embed.select(0, ids[0]) + self.slot.select(0, slots[0])
+            x = (x + self.pos.select(0, start) + self.segment).view(1, -1)
+        else:
+            x = (
+                torch.embedding(self.embed, torch.tensor(ids))
+                + torch.embedding(self.slot, torch.tensor(slots))
+                + self.pos[start : start + n]
+                + self.segment
+            )
+        cache = self.cache
+        first = cache.length
+        stop = first + n
+        if stop > cache.max_len:
+            raise ValueError(f"the answer is longer than the cache ({cache.max_len} positions)")
+        mask = torch.arange(stop)[None, :] <= (first + torch.arange(n))[:, None] if n > 1 else None
+        d = x.shape[-1]
+        shape, heads, p = (d,), self.heads, self.dropout
+        addmm, layer_norm, attention = torch.addmm, torch.layer_norm, F.scaled_dot_product_attention
+        gelu_ = torch._C._nn.gelu_
+        for ln1w, ln1b, eps1, wqkv, bqkv, wo, bo, ln2w, ln2b, eps2, wu, bu, wd, bd, kv, kc, vc in self.layers:
+            h = layer_norm(x, shape, ln1w, ln1b, eps1)
+            qkv = addmm(bqkv, h, wqkv).view(1, n, 3, heads, d // heads).permute(2, 0, 3, 1, 4)
+            kv.narrow(3, first, n).copy_(qkv.narrow(0, 1, 2))
+            att = attention(qkv.select(0, 0), kc.narrow(2, 0, stop), vc.narrow(2, 0, stop), attn_mask=mask)
+            a = addmm(bo, att.transpose(1, 2).reshape(n, d), wo)
+            x = x + F.dropout(a, p, True) if p > 0 else x.add_(a)
+            a = addmm(bd, gelu_(addmm(bu, layer_norm(x, shape, ln2w, ln2b, eps2), wu)), wd)
+            x = x + F.dropout(a, p, True) if p > 0 else x.add_(a)
+        cache.length = stop
+        w, b, eps = self.head
+        return torch.mm(layer_norm(x.narrow(0, n - 1, 1), shape, w, b, eps), self.head_weight).view(-1)
+
+
+def _best(logits: torch.Tensor, allowed: TokenSet) -> int:
+    """The first highest logit among the allowed tokens (what ``argmax`` of the masked logits gives)."""
+    if allowed.span is not None:
+        start, stop = allowed.span
+        return int(torch.argmax(logits[start:stop])) + start
+    return int(torch.argmax(logits.masked_fill(allowed.blocked, float("-inf"))))
+
+
 @torch.inference_mode()
 def decode_answer(
     net: SPRNet,
@@ -59,8 +139,8 @@ def decode_answer(
     wrist: torch.Tensor | None = None,
     *,
     follow: Sequence[int] | None = None,
-) -> list[int]:
-    """The answer ids (``<bos>`` .. ``<eos>``) for one query.
+) -> DecodedAnswer:
+    """The answer ids (``<bos>`` .. ``<eos>``) for one query, and the count's probability.
 
     Args:
         net: the network (in eval mode).
@@ -78,33 +158,33 @@ def decode_answer(
     net.extend(
         net.prefix(image, wrist, instruction[:, : net.config.max_instruction_tokens]), cache, full_prefix=True
     )
+    blocks = _Blocks(net, cache)
     state = grammar.start()
     ids, slots = [BOS], [state.slot()]
     fed = 0  # answer positions already in the cache
     limit = net.config.max_answer_tokens
     count_probability: float | None = None
     while True:
-        while (forced := state.forced()) is not None:
-            if state.kind == COUNT:  # one count allowed (max_count=0): certain
-                count_probability = 1.0
+        allowed = state.allowed()
+        while (forced := allowed.forced) is not None:
             state.feed(forced)
             ids.append(forced)
             if forced == EOS:
                 return DecodedAnswer(ids, count_probability)
             slots.append(state.slot())
+            allowed = state.allowed()
         if len(ids) >= limit:
             raise ValueError(
                 f"the answer does not fit in max_answer_tokens ({limit}); raise it in the config"
             )
-        new = torch.tensor([ids[fed:]])
-        x = net.answer_embed(new, torch.tensor([slots[fed:]]), start=fed)
-        h = net.extend(x, cache)
+        logits = blocks.logits(ids[fed:], slots[fed:], fed)
         fed = len(ids)
-        logits = net.logits(h[:, -1])[0]
-        logits = logits.masked_fill(~state.mask(), float("-inf"))
-        token = int(torch.argmax(logits)) if follow is None else int(follow[len(ids)])
+        token = _best(logits, allowed)
+        if follow is not None:
+            token = int(follow[len(ids)])
         if state.kind == COUNT:
-            count_probability = float(torch.softmax(logits.float(), dim=-1)[token])
+            masked = logits.masked_fill(allowed.blocked, float("-inf"))
+            count_probability = float(torch.softmax(masked.float(), dim=-1)[token])
         state.feed(token)
         ids.append(token)
         if token == EOS:

@@ -44,7 +44,7 @@ from spr_reference.model.tokenizer import (
     SPRTokenizer,
 )
 
-__all__ = ["N_SLOTS", "AnswerSpec", "Grammar", "GrammarState"]
+__all__ = ["N_SLOTS", "AnswerSpec", "Grammar", "GrammarState", "TokenSet"]
 
 (FIELD, DEPTH, COUNT, DESC, GX, GY, AFTER_GOAL, PX, PY, AFTER_POS, TX, TY, AFTER_TRAJ, ROWK, ACT,
  DONE) = range(16)  # fmt: skip
@@ -101,6 +101,37 @@ class AnswerSpec(BaseModel):
         return self.tie_count and self.count and self.subtasks != "none"
 
 
+@dataclass(frozen=True, eq=False)
+class TokenSet:
+    """The tokens allowed at one grammar position, in the forms decoding and checking use.
+
+    Attributes:
+        mask: boolean mask over the vocabulary.
+        blocked: its negation (to mask logits with ``masked_fill``).
+        span: ``(start, stop)`` when the tokens are one contiguous id range, else ``None``.
+        forced: the one token when it is forced (fed without asking the network), else ``None``.
+        members: the token ids.
+
+    Example:
+        >>> TokenSet.of(torch.tensor([False, True, True])).span
+        (1, 3)
+    """
+
+    mask: torch.Tensor
+    blocked: torch.Tensor
+    span: tuple[int, int] | None
+    forced: int | None
+    members: frozenset[int]
+
+    @classmethod
+    def of(cls, mask: torch.Tensor, *, choice: bool = False) -> TokenSet:
+        """The set of a mask; with ``choice`` the position is a choice even for one token."""
+        ids = mask.nonzero().flatten().tolist()
+        span = (ids[0], ids[-1] + 1) if ids and ids[-1] - ids[0] + 1 == len(ids) else None
+        forced = ids[0] if len(ids) == 1 and not choice else None
+        return cls(mask, ~mask, span, forced, frozenset(ids))
+
+
 class Grammar:
     """The masks of one (tokenizer, spec) pair; :meth:`start` begins a walk.
 
@@ -143,16 +174,31 @@ class Grammar:
         self.words = word
         self.words_or_at = word.clone()
         self.words_or_at[AT] = True
-        self._single = {}
+        self._single: dict[int, TokenSet] = {}
+        # The allowed sets of every grammar position, built once (decoding asks at every token).
+        self.sets: Final = {
+            "numbers": TokenSet.of(self.numbers, choice=True),
+            "counts": TokenSet.of(self.counts, choice=True),
+            "depth": TokenSet.of(self.depth, choice=True),
+            "actions": TokenSet.of(self.actions, choice=True),
+            "first_words": TokenSet.of(first),
+            "words_or_at": TokenSet.of(self.words_or_at),
+            "first_words_or_end": TokenSet.of(first | self.single(END)),
+            "numbers_or_end": TokenSet.of(self.numbers | self.single(END)),
+        }
 
     def single(self, token: int) -> torch.Tensor:
         """The mask allowing only ``token``."""
-        mask = self._single.get(token)
-        if mask is None:
+        return self.single_set(token).mask
+
+    def single_set(self, token: int) -> TokenSet:
+        """The set holding only ``token`` (forced)."""
+        allowed = self._single.get(token)
+        if allowed is None:
             mask = torch.zeros(self.tok.vocab_size, dtype=torch.bool)
             mask[token] = True
-            self._single[token] = mask
-        return mask
+            allowed = self._single[token] = TokenSet.of(mask)
+        return allowed
 
     def start(self) -> GrammarState:
         """The state after ``<bos>``."""
@@ -207,55 +253,56 @@ class GrammarState:
     def _can_end(self, minimum: int) -> bool:
         return self.n == self.count if self.grammar.spec.tied else self.n >= minimum
 
-    def mask(self) -> torch.Tensor:
-        """Boolean mask over the vocabulary of the tokens allowed next."""
+    def allowed(self) -> TokenSet:
+        """The tokens allowed next (shared: do not modify its tensors)."""
         g, k = self.grammar, self.kind
+        sets = g.sets
         if k == FIELD:
-            return g.single(self._field_marker())
+            return g.single_set(self._field_marker())
         if k == DEPTH:
-            return g.depth if self.depth < g.spec.depth_tokens else g.single(END)
+            return sets["depth"] if self.depth < g.spec.depth_tokens else g.single_set(END)
         if k == COUNT:
-            return g.counts
+            return sets["counts"]
         if k in (GX, GY, PX, PY, TX, TY):
-            return g.numbers
+            return sets["numbers"]
         if k == DESC:
-            return g.words_or_at if self.words < g.spec.max_description_words else g.single(AT)
+            return sets["words_or_at"] if self.words < g.spec.max_description_words else g.single_set(AT)
         if k == AFTER_GOAL:
             more, end = self._can_more(g.spec.max_subtasks), self._can_end(1)
             if more and end:
-                mask = g.first_words.clone()
-                mask[END] = True
-                return mask
-            return g.first_words if more else g.single(END)
+                return sets["first_words_or_end"]
+            return sets["first_words"] if more else g.single_set(END)
         if k in (AFTER_POS, AFTER_TRAJ):
             traj = k == AFTER_TRAJ
             more = self.n < g.spec.max_trajectory if traj else self._can_more(g.spec.max_subtasks)
             end = self.n >= 1 if traj else self._can_end(0)
             if more and end:
-                mask = g.numbers.clone()
-                mask[END] = True
-                return mask
-            return g.numbers if more else g.single(END)
+                return sets["numbers_or_end"]
+            return sets["numbers"] if more else g.single_set(END)
         if k == ROWK:
-            return g.single(ROW if self.n < g.spec.chunk else END)
+            return g.single_set(ROW if self.n < g.spec.chunk else END)
         if k == ACT:
-            return g.actions
+            return sets["actions"]
         raise TokenizerError("the answer is complete: nothing may follow <eos>")
+
+    def mask(self) -> torch.Tensor:
+        """Boolean mask over the vocabulary of the tokens allowed next (shared: do not modify it)."""
+        return self.allowed().mask
 
     def forced(self) -> int | None:
         """The only allowed next token, or ``None`` when there is a choice."""
-        k = self.kind
-        if k in (FIELD, ROWK) or (k == DEPTH and self.depth >= self.grammar.spec.depth_tokens):
-            return int(self.mask().nonzero()[0])
-        if k in (DESC, AFTER_GOAL, AFTER_POS, AFTER_TRAJ):
-            mask = self.mask()
-            return int(mask.nonzero()[0]) if int(mask.sum()) == 1 else None
-        return None
+        return None if self.kind == DONE else self.allowed().forced
 
     def slot(self) -> int:
         """The slot id of the token predicted next."""
-        index = {DESC: self.words, ACT: self.col, DEPTH: self.depth // 8}.get(self.kind, self.n)
-        return self.kind * _INDEXES + min(index, _INDEXES - 1)
+        k = self.kind
+        if k == DESC:
+            index = self.words
+        elif k == ACT:
+            index = self.col
+        else:
+            index = self.depth // 8 if k == DEPTH else self.n
+        return k * _INDEXES + min(index, _INDEXES - 1)
 
     def feed(self, token: int, position: int | None = None, *, lenient_text: bool = False) -> None:
         """Advance past ``token``; raises :class:`TokenizerError` if the grammar forbids it.
@@ -277,7 +324,7 @@ class GrammarState:
             elif tok.starts_word(token):
                 self.words += 1
             return
-        if self.kind == DONE or not bool(self.mask()[token]):
+        if self.kind == DONE or token not in self.allowed().members:
             where = "" if position is None else f" at position {position}"
             name = self.grammar.tok.tokens[token] if 0 <= token < self.grammar.tok.vocab_size else token
             raise TokenizerError(

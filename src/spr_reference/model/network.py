@@ -67,12 +67,16 @@ class ConvEncoder(nn.Module):
 
 
 class KVCache:
-    """Keys and values of every layer, for one decode: ``(B, heads, max_len, head_dim)`` each."""
+    """Keys and values of every layer, for one decode: ``(B, heads, max_len, head_dim)`` each.
+
+    They are views of one tensor ``kv`` ``(layers, 2, B, heads, max_len, head_dim)``, so a
+    layer's keys and values can be written with one copy.
+    """
 
     def __init__(self, layers: int, batch: int, heads: int, max_len: int, head_dim: int) -> None:
-        shape = (batch, heads, max_len, head_dim)
-        self.k = [torch.zeros(shape) for _ in range(layers)]
-        self.v = [torch.zeros(shape) for _ in range(layers)]
+        self.kv = torch.zeros(layers, 2, batch, heads, max_len, head_dim)
+        self.k = [self.kv[i, 0] for i in range(layers)]
+        self.v = [self.kv[i, 1] for i in range(layers)]
         self.length = 0
         self.max_len = max_len
 
