@@ -4,6 +4,8 @@ The baseline is the same rules written inline (a deque of counts, a deque of tra
 comparisons), with no abstraction: the ratio is what the composable design costs.
 
 Run:  python benchmarks/bench_monitor.py [--queries 20000] [--repeats 7] [--json out.json]
+
+Prints the median microseconds per query by process CPU time and by wall clock, and the ratios.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import json
 import statistics
 import time
 from collections import deque
+from collections.abc import Callable
 
 from progress_monitor import Plan, Point, ProgressMonitor, Subtask
 
@@ -57,12 +60,21 @@ def monitored(plans: list[Plan]) -> None:
         step(plan)
 
 
-def per_query_us(fn, plans: list[Plan], repeats: int) -> list[float]:
-    times = []
+def per_query_us(
+    cases: dict[str, Callable[[list[Plan]], None]], plans: list[Plan], repeats: int
+) -> dict[str, dict[str, list[float]]]:
+    """Microseconds per query of each case, by wall clock and by process CPU time.
+
+    The cases take turns repeat by repeat, so that a change in machine load touches them alike;
+    CPU time leaves out the time other jobs hold the core (this machine is shared).
+    """
+    times: dict[str, dict[str, list[float]]] = {name: {"wall": [], "cpu": []} for name in cases}
     for _ in range(repeats):
-        start = time.perf_counter()
-        fn(plans)
-        times.append((time.perf_counter() - start) / len(plans) * 1e6)
+        for name, fn in cases.items():
+            wall, cpu = time.perf_counter(), time.process_time()
+            fn(plans)
+            times[name]["cpu"].append((time.process_time() - cpu) / len(plans) * 1e6)
+            times[name]["wall"].append((time.perf_counter() - wall) / len(plans) * 1e6)
     return times
 
 
@@ -73,16 +85,25 @@ def main() -> None:
     parser.add_argument("--json", help="write the results here")
     args = parser.parse_args()
     plans = realistic_plans(args.queries)
-    base = statistics.median(per_query_us(bare_baseline, plans, args.repeats))
-    ours = statistics.median(per_query_us(monitored, plans, args.repeats))
-    rows = [("bare inline rules (baseline)", base, 1.0), ("ProgressMonitor.step(plan)", ours, ours / base)]
-    print("| what | median µs/query | ratio to baseline |")
-    print("|---|---|---|")
-    for name, us, ratio in rows:
-        print(f"| {name} | {us:.2f} | {ratio:.1f}x |")
+    times = per_query_us({"base": bare_baseline, "ours": monitored}, plans, args.repeats)
+    out: dict[str, float] = {}
+    for clock in ("cpu", "wall"):
+        base, ours = times["base"][clock], times["ours"][clock]
+        out[f"baseline_{clock}_us"] = statistics.median(base)
+        out[f"monitor_{clock}_us"] = statistics.median(ours)
+        # The median of the ratios within one repeat (both cases ran back to back).
+        out[f"ratio_{clock}"] = statistics.median(o / b for o, b in zip(ours, base, strict=True))
+    print("| what | median µs/query, CPU | ratio | median µs/query, wall | ratio |")
+    print("|---|---:|---:|---:|---:|")
+    base_cpu, base_wall = out["baseline_cpu_us"], out["baseline_wall_us"]
+    print(f"| bare inline rules (baseline) | {base_cpu:.2f} | 1.0x | {base_wall:.2f} | 1.0x |")
+    print(
+        f"| ProgressMonitor.step(plan) | {out['monitor_cpu_us']:.2f} | {out['ratio_cpu']:.1f}x "
+        f"| {out['monitor_wall_us']:.2f} | {out['ratio_wall']:.1f}x |"
+    )
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
-            json.dump({"baseline_us": base, "monitor_us": ours, "ratio": ours / base}, f, indent=2)
+            json.dump(out, f, indent=2)
 
 
 if __name__ == "__main__":

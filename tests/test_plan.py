@@ -30,6 +30,21 @@ BOWL = Subtask("pick up the black bowl", Point(82, 146))
             "trajectory must have at most 32 points, actual length: 33",
         ),
         ({"depth": (0, 128)}, "depth[1] must be an integer in [0, 127], actual value: 128"),
+        ({"depth": (0, True)}, "depth[1] must be an integer in [0, 127], actual value: True"),
+        ({"depth": (-1,)}, "depth[0] must be an integer in [0, 127], actual value: -1"),
+        ({"depth": [3, "4"]}, "depth[1] must be an integer in [0, 127], actual value: '4'"),
+        ({"trajectory": (Point(True, 1),)}, "trajectory[0].x must be an integer, actual value: True"),
+        (
+            {"trajectory": (Point(1, 1), Point(256, 1))},
+            "trajectory[1].x must be in [0, 255], actual value: 256",
+        ),
+        ({"trajectory": (Point(1.0, 1),)}, "trajectory[0].x must be an integer, actual value: 1.0"),
+        ({"actions": ((1.0, float("inf")),)}, "actions[0][1] must be finite, actual value: inf"),
+        ({"actions": ((float("inf"), float("-inf")),)}, "actions[0][0] must be finite, actual value: inf"),
+        (
+            {"actions": ((1.0,), (1.0, 2.0))},
+            "action rows must all have the same length, actual lengths: [1, 2]",
+        ),
         ({"actions": ((0.0, float("nan")),)}, "actions[0][1] must be finite, actual value: nan"),
         (
             {"actions": ((0.0,), (0.0, 1.0))},
@@ -46,6 +61,38 @@ BOWL = Subtask("pick up the black bowl", Point(82, 146))
 def test_invalid_plans_name_the_field_and_value(kwargs, message):
     with pytest.raises(PlanError, match=re.escape(message)):
         Plan(**kwargs)
+
+
+class _Point(Point):
+    pass
+
+
+class _Float(float):
+    pass
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "expected"),
+    [  # what the checks keep or convert, on both sides of their fast paths
+        ({"depth": [0, 127]}, {"depth": (0, 127)}),
+        ({"depth": ()}, {"depth": ()}),
+        ({"trajectory": [Point(0, 255)]}, {"trajectory": (Point(0, 255),)}),
+        ({"trajectory": [(3, 4), _Point(5, 6)]}, {"trajectory": (Point(3, 4), Point(5, 6))}),
+        ({"actions": ((1.0, -0.0),)}, {"actions": ((1.0, -0.0),)}),
+        ({"actions": [[1, 2]]}, {"actions": ((1.0, 2.0),)}),
+        ({"actions": ((_Float(1.5),),)}, {"actions": ((1.5,),)}),
+        ({"actions": ((1e308, 1e308),)}, {"actions": ((1e308, 1e308),)}),  # the sum overflows; values finite
+        ({"actions": ((), ())}, {"actions": ((), ())}),
+        ({"subtasks": [BOWL]}, {"subtasks": (BOWL,)}),
+    ],
+)
+def test_valid_plans_keep_their_values_in_canonical_types(kwargs, expected):
+    plan = Plan(**kwargs)
+    for name, value in expected.items():
+        got = getattr(plan, name)
+        assert got == value and repr(got) == repr(value)
+        assert all(type(p) is Point for p in plan.trajectory or ())
+        assert all(type(v) is float for row in plan.actions or () for v in row)
 
 
 @pytest.mark.parametrize(

@@ -209,7 +209,7 @@ class ProgressMonitor:
         """
         if not self._started:
             raise StateError("ProgressMonitor.step() called before reset(instruction)")
-        plan, error = self._read(answer)
+        plan, error = (answer, None) if type(answer) is Plan else self._read(answer)
         step = self._step
         self._step = step + 1
         scheduler = self.scheduler

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from itertools import chain
 from typing import Final
 
+import progress_monitor._fast_readers as _fast
 from progress_monitor.actions import ActionDecoder
 from progress_monitor.errors import PlanError, PlanParseError
 from progress_monitor.plan import (
@@ -24,6 +25,7 @@ from progress_monitor.plan import (
     Plan,
     Point,
     Subtask,
+    description_problem,
 )
 
 __all__ = ["MAX_TEXT_LENGTH", "parse_for_monitor", "parse_plan"]
@@ -40,7 +42,7 @@ _FIELD: Final = re.compile(
     | (?P<count>(?i:he\s+number\s+of\s+(?:remaining\s+)?subtasks?\s+is\b))
     | (?P<goals>(?i:he\s+subtask\s+goals\s+are\b(?:\s*:)?))
     | (?P<positions>(?i:he\s+positions\s+of\s+(?:the\s+)?subtask\s+goals\s+are\b(?:\s*:)?))
-    | (?P<trajectory>(?i:he\s+trajectory\s+of\s+the\s+(?:(?:left|right)\s+)?end\s+effector\s+
+    | (?P<trajectory>(?i:he\s+trajectory\s+of\s+the\s+(?:(?P<arm>left|right)\s+)?end\s+effector\s+
                          (?:in\s+the\s+first\s+image\s+)?(?:to\s+reach\s+the\s+next\s+subtask\s+goal\s+)?is\b))
     | (?P<actions>(?i:he\s+action\s+that\s+the\s+robot\s+should\s+take\s+is\b))
     )""",
@@ -59,11 +61,10 @@ _NEAR_FIELD: Final = re.compile(
     )\b[^.,;:!?\[\]<>]{0,80}?\b(?:is|are)\b)""",
     re.VERBOSE,
 )
-_ARM: Final = re.compile(r"\b(left|right)\s+end\b", re.IGNORECASE)
+_PHRASE_STARTS: Final = frozenset("tT<")
 _FIELD_OF_GROUP: Final = {"depth_start": "depth", "goals": "subtasks", "positions": "subtasks"}
 
 _DEPTH_START: Final = re.compile(r"\s*<depth_start>", re.IGNORECASE)
-_DEPTH_CANONICAL: Final = re.compile(r"(?:<DEPTH_\d{1,4}>)*<DEPTH_END>")
 _DEPTH_TOKEN: Final = re.compile(r"\s*<depth_(\d+)>", re.IGNORECASE)
 _DEPTH_END: Final = re.compile(r"\s*<depth_end>", re.IGNORECASE)
 
@@ -119,13 +120,8 @@ def parse_plan(text: str, *, strict: bool = True, action_decoder: ActionDecoder 
         "count: must be in [0, 64], actual value: 99 (at character 26: 'e number of subtasks is 99.')"
     """
     values, errors = _scan(text, strict, action_decoder)
-    problems = tuple(str(err) for err in errors)
-    try:
-        return Plan(**values, problems=problems)  # type: ignore[arg-type]
-    except PlanError as err:  # unreachable when the readers check what Plan checks
-        if strict:
-            raise PlanParseError(str(err), field="text", text=text, position=0) from None
-        return Plan(problems=(*problems, f"text: {err}"))
+    # The readers check every value as Plan.__post_init__ would: no second pass.
+    return Plan._from_checked(values, tuple(str(err) for err in errors))
 
 
 def parse_for_monitor(
@@ -154,10 +150,7 @@ def parse_for_monitor(
         return None, problem
     if not any(value is not None for field, value in values.items() if field != "actions"):
         return None, problem or "the answer holds none of count, subtasks, trajectory or depth"
-    try:
-        return Plan(**values, problems=tuple(str(err) for err in errors)), problem  # type: ignore[arg-type]
-    except PlanError as err:  # unreachable when the readers check what Plan checks
-        return None, f"text: {err}"
+    return Plan._from_checked(values, tuple(str(err) for err in errors)), problem
 
 
 def _scan(
@@ -183,8 +176,8 @@ def _scan(
         field = _FIELD_OF_GROUP.get(group, group)
         # A bimanual answer writes the left, then the right end effector: each is its own slot,
         # and the plan keeps the first trajectory written.
-        arm = _ARM.search(match.group()) if field == "trajectory" else None
-        slot = field if arm is None else f"{field}:{arm.group(1).lower()}"
+        arm = match.group("arm")  # only the trajectory phrase names an arm
+        slot = field if arm is None else f"{field}:{arm.lower()}"
         try:
             if slot in first_seen:
                 detail = f"appears more than once (first at character {first_seen[slot]})"
@@ -218,14 +211,16 @@ def _unread_phrases(text: str, spans: list[tuple[int, int]], strict: bool) -> li
     """
     starts = {start for start, _ in spans}
     errors = []
-    for near in _NEAR_FIELD.finditer(text):
-        at = near.start()
-        if any(start <= at < end for start, end in spans) or _skip(text, near.end()) in starts:
+    for near in _fast.near_fields(_NEAR_FIELD, text, spans):
+        if _skip(text, near.end()) in starts:
             continue
         field = near.lastgroup or "text"
         phrase = " ".join(near.group().split())
         error = _error(
-            field, f"the phrase {phrase!r} is not one the parser reads (see docs/format.md)", text, at
+            field,
+            f"the phrase {phrase!r} is not one the parser reads (see docs/format.md)",
+            text,
+            near.start(),
         )
         if strict:
             raise error
@@ -272,14 +267,12 @@ def _read_depth(text: str, pos: int, decoder: ActionDecoder | None) -> tuple[tup
 
 
 def _read_depth_codes(text: str, pos: int, _: ActionDecoder | None) -> tuple[tuple[int, ...], int]:
-    canonical = _DEPTH_CANONICAL.match(text, pos)  # fast path: what format_plan writes
-    if canonical is not None:
-        end = canonical.end()
-        inner = text[pos + 7 : end - 12]  # without the first "<DEPTH_" and the last ">"+END
-        codes = tuple(map(int, inner.split("><DEPTH_"))) if end - pos > 11 else ()
-        if not codes or max(codes) <= DEPTH_MAX:
-            return codes, end
-    # Anything else (lower case, whitespace, bad codes): token by token, to report the position.
+    fast = _fast.depth_codes(text, pos)  # what format_plan writes
+    return fast if fast is not None else _read_depth_tokens(text, pos)
+
+
+def _read_depth_tokens(text: str, pos: int) -> tuple[tuple[int, ...], int]:
+    """Depth codes token by token (lower case, whitespace, bad codes), to report the position."""
     codes_list: list[int] = []
     while (closing := _DEPTH_END.match(text, pos)) is None:
         token = _DEPTH_TOKEN.match(text, pos)
@@ -315,6 +308,8 @@ def _point(match: re.Match[str], field: str, text: str) -> Point:
 
 
 def _read_points(text: str, pos: int, field: str) -> tuple[tuple[Point, ...], int]:
+    if (fast := _fast.json_points(text, _skip(text, pos))) is not None:
+        return fast
     listed = _POINT_LIST.match(text, pos)
     if listed is None:
         raise _error(field, "expected a list of [x, y] points", text, _list_problem(text, pos))
@@ -355,16 +350,17 @@ def _read_trajectory(text: str, pos: int, _: ActionDecoder | None) -> tuple[tupl
 
 def _read_positions(text: str, pos: int, _: ActionDecoder | None) -> tuple[tuple[Subtask, ...], int]:
     points, end = _read_points(text, pos, "subtasks")
-    return tuple(Subtask(None, p) for p in points), end
+    return tuple([Subtask._from_checked(None, p) for p in points]), end
 
 
 def _list_end(text: str, pos: int) -> int | None:
     """Where a goal list that may end at ``pos`` ends: a period, the end, or the next phrase."""
-    end = _LIST_END.match(text, pos)
-    if end is not None:
-        return end.end()
     after_space = _skip(text, pos)
-    return after_space if _FIELD.match(text, after_space) else None
+    after = text[after_space : after_space + 1]
+    if after == "." or not after:  # what _LIST_END matches
+        return after_space + len(after)
+    # Every phrase starts with t, T or <: only then can _FIELD match.
+    return after_space if after in _PHRASE_STARTS and _FIELD.match(text, after_space) else None
 
 
 def _read_goals(text: str, pos: int, _: ActionDecoder | None) -> tuple[tuple[Subtask, ...], int]:
@@ -383,10 +379,11 @@ def _read_goals(text: str, pos: int, _: ActionDecoder | None) -> tuple[tuple[Sub
         if head[-2:].lower() != "at" or (len(head) > 2 and not head[-3].isspace()):
             raise _error("subtasks", "expected 'at' before the goal point", text, point.start())
         goal_point = _point(point, "subtasks", text)
-        try:
-            subtasks.append(Subtask(" ".join(head[:-2].split()), goal_point))
-        except PlanError as err:  # the description: Subtask checks description_problem
-            raise _error("subtasks", str(err), text, _skip(text, pos)) from None
+        description = " ".join(head[:-2].split())
+        if (problem := description_problem(description)) is not None:  # what Subtask checks
+            detail = f"subtask description {problem}: {description!r}"
+            raise _error("subtasks", detail, text, _skip(text, pos))
+        subtasks.append(Subtask._from_checked(description, goal_point))
         pos = point.end()
         end = _list_end(text, pos)
         if end is not None:
@@ -405,6 +402,8 @@ def _read_actions(text: str, pos: int, decoder: ActionDecoder | None) -> tuple[_
     start = opened.end() - 1
     if (closed := _CLOSE.match(text, opened.end())) is not None:
         return (), closed.end()
+    if (fast := _fast.json_rows(text, start)) is not None:
+        return fast
     starts: list[int] = []
     numbers: list[list[float] | None] = []
     if _OPEN.match(text, opened.end()) is None:  # a flat list [v1, ..., vn] is one action

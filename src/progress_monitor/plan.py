@@ -11,6 +11,7 @@ import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import chain
 from typing import Any, Final, NamedTuple
 
 from progress_monitor.errors import PlanError
@@ -67,6 +68,17 @@ def _point(value: object, where: str) -> Point:
     return Point(_check_coordinate(value[0], f"{where}.x"), _check_coordinate(value[1], f"{where}.y"))
 
 
+def _is_point(value: object) -> bool:
+    """Whether ``value`` is already a valid :class:`Point` (the fast path of :func:`_point`)."""
+    return (
+        type(value) is Point
+        and type(value.x) is int
+        and type(value.y) is int
+        and 0 <= value.x <= COORD_MAX
+        and 0 <= value.y <= COORD_MAX
+    )
+
+
 def description_problem(description: str) -> str | None:
     """Why ``description`` cannot be written into an SPR answer unambiguously, or ``None`` if it can.
 
@@ -83,7 +95,7 @@ def description_problem(description: str) -> str | None:
         return f"must be at most {MAX_DESCRIPTION_LENGTH} characters, actual length: {len(description)}"
     if _LEADING_SEPARATOR.match(description):
         return "must not start with a list separator (',', '.', ';', ':' or 'and')"
-    if _POINT_LIKE.search(description):
+    if "[" in description and _POINT_LIKE.search(description):
         return "must not contain a bracketed integer pair, which reads as a point"
     return None
 
@@ -113,7 +125,16 @@ class Subtask:
             problem = description_problem(self.description)
             if problem is not None:
                 raise PlanError(f"subtask description {problem}: {self.description!r}")
-        object.__setattr__(self, "point", _point(self.point, "subtask point"))
+        if not _is_point(self.point):
+            object.__setattr__(self, "point", _point(self.point, "subtask point"))
+
+    @classmethod
+    def _from_checked(cls, description: str | None, point: Point) -> Subtask:
+        """A subtask whose description passed :func:`description_problem` and whose point is valid."""
+        subtask = object.__new__(cls)
+        object.__setattr__(subtask, "description", description)
+        object.__setattr__(subtask, "point", point)
+        return subtask
 
 
 @dataclass(frozen=True, slots=True)
@@ -155,15 +176,18 @@ class Plan:
                 raise PlanError(f"count must be in [0, {MAX_COUNT}], actual value: {self.count}")
         if self.subtasks is not None:
             subtasks = tuple(self.subtasks)
-            for i, subtask in enumerate(subtasks):
-                if not isinstance(subtask, Subtask):
-                    raise PlanError(f"subtasks[{i}] must be a Subtask, actual value: {subtask!r}")
+            if set(map(type, subtasks)) - {Subtask}:  # the loop only when something is not a Subtask
+                for i, subtask in enumerate(subtasks):
+                    if not isinstance(subtask, Subtask):
+                        raise PlanError(f"subtasks[{i}] must be a Subtask, actual value: {subtask!r}")
             described = {s.description is not None for s in subtasks}
             if len(described) > 1:
                 raise PlanError("subtasks must all have descriptions or all have none")
             object.__setattr__(self, "subtasks", subtasks)
         if self.trajectory is not None:
-            trajectory = tuple(_point(p, f"trajectory[{i}]") for i, p in enumerate(self.trajectory))
+            trajectory = tuple(self.trajectory)
+            if not all(map(_is_point, trajectory)):
+                trajectory = tuple(_point(p, f"trajectory[{i}]") for i, p in enumerate(trajectory))
             if len(trajectory) > MAX_TRAJECTORY_POINTS:
                 raise PlanError(
                     f"trajectory must have at most {MAX_TRAJECTORY_POINTS} points, "
@@ -172,17 +196,35 @@ class Plan:
             object.__setattr__(self, "trajectory", trajectory)
         if self.depth is not None:
             depth = tuple(self.depth)
-            for i, code in enumerate(depth):
-                if isinstance(code, bool) or not isinstance(code, int) or not 0 <= code <= DEPTH_MAX:
-                    raise PlanError(
-                        f"depth[{i}] must be an integer in [0, {DEPTH_MAX}], actual value: {code!r}"
-                    )
+            # Fast path: all plain ints in range (type() is int excludes bool); else find the culprit.
+            if depth and (set(map(type, depth)) != {int} or min(depth) < 0 or max(depth) > DEPTH_MAX):
+                for i, code in enumerate(depth):
+                    if isinstance(code, bool) or not isinstance(code, int) or not 0 <= code <= DEPTH_MAX:
+                        raise PlanError(
+                            f"depth[{i}] must be an integer in [0, {DEPTH_MAX}], actual value: {code!r}"
+                        )
             object.__setattr__(self, "depth", depth)
         if self.actions is not None:
             object.__setattr__(self, "actions", _action_rows(self.actions))
         object.__setattr__(self, "problems", tuple(self.problems))
         if self.count_confidence is not None:
             object.__setattr__(self, "count_confidence", _probability(self.count_confidence))
+
+    @classmethod
+    def _from_checked(cls, values: Mapping[str, object], problems: tuple[str, ...]) -> Plan:
+        """A plan of field values already checked as :meth:`__post_init__` checks them.
+
+        For the parser, whose readers check each value as they read it (tuples of
+        :class:`Subtask`, :class:`Point` and floats; every range and length): validating again
+        would double a parse's cost. ``tests/test_parser.py`` checks that every parsed plan
+        passes ``Plan(...)`` unchanged.
+        """
+        plan = object.__new__(cls)
+        for name in PLAN_FIELDS:
+            object.__setattr__(plan, name, values.get(name))
+        object.__setattr__(plan, "problems", problems)
+        object.__setattr__(plan, "count_confidence", None)
+        return plan
 
     @property
     def present(self) -> frozenset[str]:
@@ -246,6 +288,12 @@ def _probability(value: object) -> float:
 
 
 def _action_rows(rows: Iterable[Iterable[float]]) -> tuple[tuple[float, ...], ...]:
+    # Fast path: a tuple of equal-width tuples of finite floats is kept as it is (a sum that
+    # overflows only sends finite values the slow way).
+    if type(rows) is tuple and not set(map(type, rows)) - {tuple}:
+        values = list(chain.from_iterable(rows))
+        if len(set(map(len, rows))) <= 1 and set(map(type, values)) <= {float} and math.isfinite(sum(values)):
+            return rows
     try:
         out = tuple(tuple(float(v) for v in row) for row in rows)
     except (TypeError, ValueError) as err:

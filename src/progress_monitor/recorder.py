@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterator
-from operator import itemgetter
 from typing import Generic, NamedTuple, TypeVar
 
 from progress_monitor.errors import ConfigError
@@ -12,7 +11,6 @@ from progress_monitor.errors import ConfigError
 __all__ = ["Reading", "StateRecorder"]
 
 T = TypeVar("T")
-_STEP, _VALUE = itemgetter(0), itemgetter(1)
 
 
 class Reading(NamedTuple, Generic[T]):
@@ -36,13 +34,16 @@ class StateRecorder(Generic[T]):
         ((3, 4), (1, 2))
     """
 
-    __slots__ = ("_capacity", "_items")
+    # Steps and values in two deques of the same length: recording is two appends and
+    # ``values`` one copy, which every detector reads at every query; Readings are built on demand.
+    __slots__ = ("_capacity", "_steps", "_values")
 
     def __init__(self, capacity: int) -> None:
         if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
             raise ConfigError("capacity", capacity, "must be an integer >= 1")
         self._capacity = capacity
-        self._items: deque[Reading[T]] = deque(maxlen=capacity)
+        self._steps: deque[int] = deque(maxlen=capacity)
+        self._values: deque[T] = deque(maxlen=capacity)
 
     @property
     def capacity(self) -> int:
@@ -51,40 +52,42 @@ class StateRecorder(Generic[T]):
 
     def record(self, step: int, value: T) -> None:
         """Append a reading; the oldest one drops out when the recorder is full."""
-        self._items.append(Reading(step, value))
+        self._steps.append(step)
+        self._values.append(value)
 
     def clear(self) -> None:
         """Forget every reading."""
-        self._items.clear()
+        self._steps.clear()
+        self._values.clear()
 
     @property
     def full(self) -> bool:
         """Whether ``capacity`` readings are held."""
-        return len(self._items) == self._capacity
+        return len(self._values) == self._capacity
 
     @property
     def readings(self) -> tuple[Reading[T], ...]:
         """The readings, oldest first."""
-        return tuple(self._items)
+        return tuple(map(Reading, self._steps, self._values))
 
     @property
     def values(self) -> tuple[T, ...]:
         """The recorded values, oldest first."""
-        return tuple(map(_VALUE, self._items))
+        return tuple(self._values)
 
     @property
     def steps(self) -> tuple[int, ...]:
         """The query index of each reading, oldest first."""
-        return tuple(map(_STEP, self._items))
+        return tuple(self._steps)
 
     def __len__(self) -> int:
-        return len(self._items)
+        return len(self._values)
 
     def __iter__(self) -> Iterator[Reading[T]]:
-        return iter(tuple(self._items))
+        return iter(self.readings)
 
     def __getitem__(self, index: int) -> Reading[T]:
-        return self._items[index]
+        return Reading(self._steps[index], self._values[index])
 
     def __repr__(self) -> str:
-        return f"StateRecorder(capacity={self._capacity}, readings={list(self._items)!r})"
+        return f"StateRecorder(capacity={self._capacity}, readings={list(self.readings)!r})"

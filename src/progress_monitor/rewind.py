@@ -99,7 +99,9 @@ class RewindScheduler:
     @property
     def instruction(self) -> str:
         """The instruction for the next model query."""
-        return self.rewind_instruction if self._remaining > 0 else self.original
+        if self._remaining > 0:
+            return self.rewind_instruction
+        return self._original if self._original is not None else self.original  # raises before reset()
 
     def blocked_by(self) -> str | None:
         """Why a rewind cannot start now (``"rewinding"``, ``"cooldown"``, ``"max_rewinds"``), or None."""

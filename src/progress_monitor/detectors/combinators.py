@@ -87,8 +87,12 @@ class AnyOf(_Combinator):
         """Update every child; return the first anomaly, if any."""
         if not self.enabled:
             return None
-        fired = self._fired(step, plan)
-        return fired[0] if fired else None
+        first = None
+        for detector in self.detectors:  # every child sees every query, so all histories stay in step
+            anomaly = detector.update(step, plan)
+            if first is None:
+                first = anomaly
+        return first
 
 
 class AllOf(_Combinator):

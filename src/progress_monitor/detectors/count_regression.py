@@ -70,12 +70,12 @@ class CountRegression(WindowDetector[int]):
 
     def judge(self, step: int) -> Anomaly | None:
         """Every recent count against every reference count (see the class docs)."""
-        history = self._history
-        if len(history) <= self.confirm:
+        counts = self._history.values
+        confirm = self.confirm
+        if len(counts) <= confirm:
             return None
-        counts = history.values
-        recent = counts[-self.confirm :]
-        references = counts[: -self.confirm]
+        recent = counts[-confirm:]
+        references = counts[:-confirm]
         if min(recent) >= max(references) + self.rise:
             return Anomaly(
                 self.name,

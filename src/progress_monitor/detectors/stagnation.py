@@ -86,12 +86,11 @@ class TrajectoryStagnation(WindowDetector[Trajectory]):
     def judge(self, step: int) -> Anomaly | None:
         """A full window whose spread is within the tolerance."""
         history = self._history
-        if not history.full:
-            return None
         trajectories = history.values
+        if len(trajectories) < self.window:  # the window (the history's capacity) is not full yet
+            return None
         if self.tolerance == 0.0:
-            first = trajectories[0]
-            if any(t != first for t in trajectories):
+            if trajectories.count(trajectories[0]) != len(trajectories):  # not all equal to the first
                 return None
             spread = 0.0
         else:
