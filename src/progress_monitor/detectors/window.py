@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from typing import Any, Generic, TypeVar
 
 from progress_monitor.detectors.base import Anomaly, MissingPolicy, check_int, check_missing_policy
@@ -24,7 +25,7 @@ class WindowDetector(ABC, Generic[T]):
     are not plain JSON data overrides :meth:`encode` and :meth:`decode`.
     """
 
-    __slots__ = ("_history", "enabled", "name", "on_missing", "window")
+    __slots__ = ("_history", "_record", "enabled", "name", "on_missing", "window")
 
     def __init__(
         self, window: int, *, on_missing: MissingPolicy, enabled: bool, name: str, minimum: int = 2
@@ -34,6 +35,10 @@ class WindowDetector(ABC, Generic[T]):
         self.enabled = bool(enabled)
         self.name = name
         self._history: StateRecorder[T] = StateRecorder(window)
+        # The recording hook, bound once: the history's own record unless a subclass overrides
+        # record (one call fewer per query for the plain detectors).
+        plain = type(self).record is WindowDetector.record
+        self._record: Callable[[int, T], None] = self._history.record if plain else self.record
 
     @property
     def history(self) -> StateRecorder[T]:
@@ -61,7 +66,7 @@ class WindowDetector(ABC, Generic[T]):
             if self.on_missing == "reset":
                 self.reset()
             return None
-        self.record(step, value)
+        self._record(step, value)
         return self.judge(step)
 
     def record(self, step: int, value: T) -> None:
