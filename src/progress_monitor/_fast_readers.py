@@ -77,7 +77,11 @@ def json_rows(text: str, start: int) -> tuple[tuple[tuple[float, ...], ...], int
         value, end = _JSON_FLOATS.raw_decode(text, start)
     except ValueError:  # not JSON, or a number JSON cannot read (JSONDecodeError is a ValueError)
         return None
-    if not value or type(value) is not list or set(map(type, value)) != {list}:
+    if type(value) is not list:
+        return None
+    if not value:  # [] : no actions
+        return (), end
+    if set(map(type, value)) != {list}:
         return None
     rows = tuple(map(tuple, value))
     widths = set(map(len, rows))

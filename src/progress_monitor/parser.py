@@ -121,7 +121,7 @@ def parse_plan(text: str, *, strict: bool = True, action_decoder: ActionDecoder 
     """
     values, errors = _scan(text, strict, action_decoder)
     # The readers check every value as Plan.__post_init__ would: no second pass.
-    return Plan._from_checked(values, tuple(str(err) for err in errors))
+    return Plan._from_checked(values, tuple(map(str, errors)))
 
 
 def parse_for_monitor(
@@ -150,7 +150,7 @@ def parse_for_monitor(
         return None, problem
     if not any(value is not None for field, value in values.items() if field != "actions"):
         return None, problem or "the answer holds none of count, subtasks, trajectory or depth"
-    return Plan._from_checked(values, tuple(str(err) for err in errors)), problem
+    return Plan._from_checked(values, tuple(map(str, errors))), problem
 
 
 def _scan(
@@ -400,10 +400,10 @@ def _read_actions(text: str, pos: int, decoder: ActionDecoder | None) -> tuple[_
     if opened is None:
         raise _error("actions", "expected '[' to open the action list", text, _skip(text, pos))
     start = opened.end() - 1
-    if (closed := _CLOSE.match(text, opened.end())) is not None:
-        return (), closed.end()
     if (fast := _fast.json_rows(text, start)) is not None:
         return fast
+    if (closed := _CLOSE.match(text, opened.end())) is not None:
+        return (), closed.end()
     starts: list[int] = []
     numbers: list[list[float] | None] = []
     if _OPEN.match(text, opened.end()) is None:  # a flat list [v1, ..., vn] is one action

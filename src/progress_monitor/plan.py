@@ -216,14 +216,16 @@ class Plan:
 
         For the parser, whose readers check each value as they read it (tuples of
         :class:`Subtask`, :class:`Point` and floats; every range and length): validating again
-        would double a parse's cost. ``tests/test_parser.py`` checks that every parsed plan
-        passes ``Plan(...)`` unchanged.
+        would double a parse's cost. ``tests/test_parser_fast_paths.py`` checks that every parsed
+        plan passes ``Plan(...)`` unchanged.
         """
         plan = object.__new__(cls)
+        setattr_ = object.__setattr__
+        get = values.get
         for name in PLAN_FIELDS:
-            object.__setattr__(plan, name, values.get(name))
-        object.__setattr__(plan, "problems", problems)
-        object.__setattr__(plan, "count_confidence", None)
+            setattr_(plan, name, get(name))
+        setattr_(plan, "problems", problems)
+        setattr_(plan, "count_confidence", None)
         return plan
 
     @property
