@@ -3,11 +3,22 @@ keeps ``from strategies import ...`` working in our tests."""
 
 from progress_monitor.testing.strategies import (
     FRAGMENTS,
+    WHITESPACE,
     action_chunks,
     answer_texts,
     descriptions,
     plans,
     points,
+    whitespace_runs,
 )
 
-__all__ = ["FRAGMENTS", "action_chunks", "answer_texts", "descriptions", "plans", "points"]
+__all__ = [
+    "FRAGMENTS",
+    "WHITESPACE",
+    "action_chunks",
+    "answer_texts",
+    "descriptions",
+    "plans",
+    "points",
+    "whitespace_runs",
+]

@@ -14,7 +14,7 @@ from progress_monitor.errors import PlanParseError
 from progress_monitor.formatter import format_plan
 from progress_monitor.parser import MAX_TEXT_LENGTH, parse_plan
 from progress_monitor.plan import MAX_DESCRIPTION_LENGTH, MAX_TRAJECTORY_POINTS, Plan, Point, Subtask
-from strategies import answer_texts, plans
+from strategies import answer_texts, plans, whitespace_runs
 
 DEPTH = "".join(f"<DEPTH_{k}>" for k in range(100))
 SPR = (
@@ -543,7 +543,7 @@ def test_any_non_str_value(value):
     assert parse_plan(value, strict=False).problems
 
 
-@given(plans(min_fields=1), st.lists(st.sampled_from([" ", "  ", "\n", " \n\t", "\r\n"]), min_size=1))
+@given(plans(min_fields=1), st.lists(whitespace_runs(), min_size=1))
 def test_any_whitespace_where_the_canonical_text_has_a_space(plan, runs):
     first, *rest = format_plan(plan).split(" ")
     text = first + "".join(runs[i % len(runs)] + part for i, part in enumerate(rest))

@@ -445,14 +445,20 @@ def _row(text: str, pos: int) -> tuple[list[float] | None, int]:
     if plain is not None:
         content = plain.group(1)
         try:
-            return ([float(v) for v in content.split(",")] if content.strip() else []), plain.end()
+            return _floats(content) if content.strip() else [], plain.end()
         except ValueError:
             pass
     row = _NUMBER_ROW.match(text, pos)
     if row is None:
         return None, _read_elements(text, pos)[1]
     content = row.group(1)
-    return ([float(v) for v in content.split(",")] if content else []), row.end()
+    return _floats(content) if content else [], row.end()
+
+
+def _floats(content: str) -> list[float]:
+    # ``\s`` matches every str.isspace() character but float() strips fewer (not U+001C-U+001F):
+    # strip() removes exactly what ``\s`` matched.
+    return [float(v.strip()) for v in content.split(",")]
 
 
 def _read_elements(text: str, pos: int) -> tuple[list[_Element], int]:

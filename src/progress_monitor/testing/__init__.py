@@ -47,6 +47,7 @@ from progress_monitor.testing.properties import (
 
 _STRATEGIES = (
     "FRAGMENTS",
+    "WHITESPACE",
     "action_chunks",
     "answer_sequences",
     "answer_texts",
@@ -57,6 +58,7 @@ _STRATEGIES = (
     "progress_plans",
     "regression_plans",
     "trajectory_sequences",
+    "whitespace_runs",
 )
 """Loaded from :mod:`progress_monitor.testing.strategies` on first use (they need hypothesis)."""
 

@@ -6,6 +6,8 @@
   and even field phrases, all accepted by ``description_problem``.
 - :func:`answer_texts`: texts built from fragments of valid answers, spliced and cut, for
   "never raises anything but PlanParseError" properties.
+- :data:`WHITESPACE` and :func:`whitespace_runs`: every character ``str.isspace()`` accepts (the
+  parser's ``\\s``), U+001C-U+001F and U+2028 included, which ``float()`` does not all strip.
 - :func:`count_sequences`, :func:`trajectory_sequences`, :func:`answer_sequences`: what a monitor
   reads over an episode, gaps (``None``) included.
 - :func:`progress_plans` and :func:`regression_plans`: episodes that make progress, and episodes
@@ -13,6 +15,8 @@
 """
 
 from __future__ import annotations
+
+import sys
 
 from progress_monitor._extras import install_hint
 
@@ -35,6 +39,7 @@ from progress_monitor.plan import (
 
 __all__ = [
     "FRAGMENTS",
+    "WHITESPACE",
     "action_chunks",
     "answer_sequences",
     "answer_texts",
@@ -45,7 +50,11 @@ __all__ = [
     "progress_plans",
     "regression_plans",
     "trajectory_sequences",
+    "whitespace_runs",
 ]
+
+WHITESPACE = tuple(c for c in map(chr, range(sys.maxunicode + 1)) if c.isspace())
+"""Every whitespace character of ``str.isspace()`` (29 in Python 3.11), in code point order."""
 
 _WORDS = (
     "pick", "up", "the", "black", "bowl", "plate", "drawer", "at", "At", "AT", "and", "And",
@@ -65,7 +74,13 @@ FRAGMENTS = (
     "[[", "]]", "The trajectory of the end effector in the first image is ",
     "The trajectory of the end effector is ", "the action that the robot should take is ",
     "[[0.1, -0.2, 1e-5]]", "nan", "inf", "1e999", "'ä'", '"x"', "ÄĢ", "'", " ", "\n", "\t",
+    "[[1,\x1c2]]", "[\x1f1\u2028,\x852]", *WHITESPACE,
 )  # fmt: skip
+
+
+def whitespace_runs() -> st.SearchStrategy[str]:
+    """Non-empty runs of whitespace, drawn from every character ``str.isspace()`` accepts."""
+    return st.text(st.sampled_from(WHITESPACE), min_size=1, max_size=4)
 
 
 def points() -> st.SearchStrategy[Point]:
@@ -121,14 +136,15 @@ def _spliced(draw: st.DrawFn) -> str:
     for _ in range(draw(st.integers(0, 4))):
         cut = draw(st.integers(0, len(text)))
         end = draw(st.integers(cut, min(len(text), cut + 20)))
-        insert = draw(st.sampled_from(FRAGMENTS) | st.text(max_size=3))
+        insert = draw(st.sampled_from(FRAGMENTS) | st.text(max_size=3) | whitespace_runs())
         text = text[:cut] + insert + text[end:]
     return text
 
 
 def answer_texts() -> st.SearchStrategy[str]:
     """Texts near valid answers: formatted plans with pieces cut or spliced in, fragment soups."""
-    soup = st.lists(st.sampled_from(FRAGMENTS) | st.text(max_size=4), max_size=40).map("".join)
+    pieces = st.sampled_from(FRAGMENTS) | st.text(max_size=4) | whitespace_runs()
+    soup = st.lists(pieces, max_size=40).map("".join)
     return st.one_of(_spliced(), soup)
 
 
