@@ -8,7 +8,7 @@ from typing import Any, Literal, NamedTuple
 from progress_monitor.actions import ActionDecoder
 from progress_monitor.config import MonitorConfig
 from progress_monitor.detectors import AllOf, Anomaly, AnyOf, Detector
-from progress_monitor.errors import StateError
+from progress_monitor.errors import ConfigError, StateError
 from progress_monitor.parser import parse_for_monitor
 from progress_monitor.plan import Plan
 from progress_monitor.recovery import ReverseReplay
@@ -33,7 +33,7 @@ class Decision(NamedTuple):
         suppressed: why a fired anomaly started no rewind (``"cooldown"``, ``"max_rewinds"``,
             ``"disabled"``), else ``None``.
         subtask_count: the remaining-subtask count read at this query, if any.
-        parse_error: why the answer could not be (fully) read, else ``None``.
+        parse_error: why the answer could not be (fully) read or used, else ``None``.
         recovery_actions: with ``rewind.mode="reverse_replay"``, the actions to execute now.
         plan: the plan the monitor read from the answer (``None`` when it could not read one), so
             that a loop or a log needs no second parse.
@@ -203,6 +203,10 @@ class ProgressMonitor:
             executed_actions: for ``reverse_replay``, the actions actually executed since the
                 last query (default: the answer's action chunk).
 
+        A step is atomic: it returns a decision and advances the monitor, or raises and changes
+        nothing. Actions ``reverse_replay`` cannot record (too narrow, not finite) are left out and
+        reported in :attr:`Decision.parse_error`, like a flawed answer.
+
         Raises:
             StateError: before :meth:`reset`.
             TypeError: ``answer`` is of another type.
@@ -210,9 +214,20 @@ class ProgressMonitor:
         if not self._started:
             raise StateError("ProgressMonitor.step() called before reset(instruction)")
         plan, error = (answer, None) if type(answer) is Plan else self._read(answer)
-        step = self._step
-        self._step = step + 1
         scheduler = self.scheduler
+        replay = self.replay
+        executed: tuple[tuple[float, ...], ...] = ()
+        if replay is not None and not scheduler.active:
+            given = executed_actions if executed_actions is not None else (plan.actions if plan else None)
+            try:
+                executed = () if given is None else replay.checked(given)
+            except ConfigError as err:
+                what = "executed_actions" if executed_actions is not None else "the answer's actions"
+                problem = f"reverse_replay did not record {what}: {err}"
+                error = problem if error is None else f"{error}; {problem}"
+        # Nothing above changed any state; from here on nothing raises (a custom detector aside,
+        # which raises before the step counter moves).
+        step = self._step
         anomaly = None
         started = ended = False
         suppressed = None
@@ -222,13 +237,8 @@ class ProgressMonitor:
             ended = scheduler.advance()
         else:
             anomaly = self.detector.update(step, plan)
-            replay = self.replay
             if replay is not None:
-                executed = (
-                    executed_actions if executed_actions is not None else (plan.actions if plan else None)
-                )
-                if executed:
-                    replay.record(executed)
+                replay.record(executed)
             if anomaly is not None:
                 suppressed = "disabled" if not self.config.rewind.enabled else scheduler.blocked_by()
                 if suppressed is None:
@@ -242,6 +252,7 @@ class ProgressMonitor:
                         scheduler.start()
             if not started:
                 scheduler.advance()
+        self._step = step + 1
         decision = Decision(
             step,
             scheduler.instruction,

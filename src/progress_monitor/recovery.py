@@ -74,16 +74,38 @@ class ReverseReplay:
         """Forget the recorded actions."""
         self._actions.clear()
 
-    def record(self, actions: Iterable[Sequence[float]]) -> None:
-        """Record executed actions, oldest first."""
+    def checked(self, actions: Iterable[Sequence[float]]) -> tuple[Action, ...]:
+        """The actions as float rows, all checked; records nothing.
+
+        Raises:
+            ConfigError: naming the first row that is not a sequence of finite numbers at least
+                as wide as the negated and gripper indices need.
+        """
         width = 1 + max((*self.negate, -1 if self.gripper_index is None else self.gripper_index))
+        rows = []
+        if not isinstance(actions, Iterable) or isinstance(actions, (str, bytes)):
+            raise ConfigError("actions", actions, "must be a sequence of actions")
         for i, action in enumerate(actions):
-            row = tuple(float(v) for v in action)
+            try:
+                if isinstance(action, (str, bytes)):
+                    raise TypeError
+                row = tuple(float(v) for v in action)
+            except (TypeError, ValueError):
+                raise ConfigError(f"actions[{i}]", action, "must be a sequence of numbers") from None
             if len(row) < width:
                 raise ConfigError(f"actions[{i}]", action, f"must have at least {width} dimensions")
             if not all(math.isfinite(v) for v in row):
                 raise ConfigError(f"actions[{i}]", action, "must be finite")
-            self._actions.append(row)
+            rows.append(row)
+        return tuple(rows)
+
+    def record(self, actions: Iterable[Sequence[float]]) -> None:
+        """Record executed actions, oldest first; all or none (a bad row records nothing).
+
+        Raises:
+            ConfigError: a row is bad (see :meth:`checked`).
+        """
+        self._actions.extend(self.checked(actions))
 
     def __len__(self) -> int:
         return len(self._actions)
