@@ -15,6 +15,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, Final, TextIO
 
+from progress_monitor.atomic import atomic_write
 from progress_monitor.config import MonitorConfig
 from progress_monitor.detectors.registry import DETECTORS, detector_type
 from progress_monitor.detectors.spec import DetectorConfig
@@ -161,11 +162,15 @@ def _labels(path: Path | None) -> dict[str, bool] | None:
     if path is None:
         return None
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(path.read_bytes().decode("utf-8"))
     except OSError as err:
         raise _UsageError(f"cannot read labels file {str(path)!r}: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise _UsageError(f"{path}: labels file is not valid UTF-8 (byte {err.start})") from None
     except json.JSONDecodeError as err:
         raise _UsageError(f"{path}:{err.lineno}: labels file is not valid JSON: {err.msg}") from None
+    except (ValueError, RecursionError) as err:  # too many digits, too deeply nested
+        raise _UsageError(f"{path}: labels file is not valid JSON: {err}") from None
     if not isinstance(data, dict) or not all(isinstance(v, bool) for v in data.values()):
         raise _UsageError(f"{path}: labels must be a JSON object of episode id -> true/false")
     return data
@@ -207,6 +212,8 @@ class _Reader:
                 yield episode
         except FileNotFoundError as err:
             raise _UsageError(str(err)) from None
+        except OSError as err:  # a folder that cannot be searched ('replay /')
+            raise _UsageError(f"cannot search the logs: {err.strerror or err}: {err.filename!r}") from None
 
     def close(self) -> None:
         self.progress.close()
@@ -221,6 +228,21 @@ class _Reader:
             self.stderr.write(f"warning: {self.partial} record(s) read in part\n")
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before any work, an output path that cannot be written (exit 2, not a traceback)."""
+    for option in ("json", "out", "plot"):
+        path: Path | None = getattr(args, option, None)
+        if path is None:
+            continue
+        flag = f"--{option}"
+        if path.is_dir():
+            raise _UsageError(f"{flag} must name a file, actual value: {str(path)!r} is a directory")
+        if not path.parent.is_dir():
+            raise _UsageError(f"{flag}: the folder {str(path.parent)!r} does not exist")
+        if option == "plot" and path.suffix.lower() != ".png":
+            raise _UsageError(f"--plot must name a .png file, actual value: {str(path)!r}")
+
+
 def _per_detector(configs: dict[str, MonitorConfig]) -> dict[str, MonitorConfig]:
     """Each config's detectors alone (``NAME:count``, ``NAME:stagnation``...), when it has several."""
     out = {}
@@ -233,6 +255,7 @@ def _per_detector(configs: dict[str, MonitorConfig]) -> dict[str, MonitorConfig]
 
 
 def _replay(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    _check_outputs(args)
     specs = args.config or ["preset:paper"]
     taken: set[str] = set()
     configs = {_config_name(spec, taken): _config(spec) for spec in specs}
@@ -259,7 +282,7 @@ def _replay(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
             "bad_records": reader.bad,
             "partial_records": reader.partial,
         }
-        args.json.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+        atomic_write(args.json, json.dumps(data, indent=2) + "\n")
     if args.plot is not None:
         from progress_monitor.offline.plots import plot_timeline
 
@@ -338,6 +361,7 @@ def _base(args: argparse.Namespace) -> MonitorConfig:
 
 
 def _calibrate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    _check_outputs(args)
     base = _base(args)
     try:
         parsed = CalibrationGrid.parse(args.grid)
@@ -376,12 +400,12 @@ def _calibrate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
             "without the monitor acting (no monitor, or rewind.enabled=false).\n"
         )
     if args.json is not None:
-        args.json.write_text(json.dumps(result.to_dict(), indent=2) + "\n", encoding="utf-8")
+        atomic_write(args.json, json.dumps(result.to_dict(), indent=2) + "\n")
     if result.config is None:
         err.write("error: no configuration keeps false alarms within alpha; nothing written\n")
         return EXIT_INFEASIBLE
     if args.out is not None:
-        args.out.write_text(result.config.model_dump_json(indent=2) + "\n", encoding="utf-8")
+        atomic_write(args.out, result.config.model_dump_json(indent=2) + "\n")
         out.write(f"config written to {args.out}\n")
     return EXIT_OK
 

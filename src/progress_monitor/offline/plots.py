@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from progress_monitor._extras import install_hint
+from progress_monitor.atomic import atomic_path
 from progress_monitor.offline.replay import EpisodeReplay
 
 __all__ = ["plot_timeline"]
@@ -155,6 +156,9 @@ def plot_timeline(
     _legend(fig, plt, names, shown)
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.7 / height))
     out = Path(path)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
+    try:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, dpi=100, format="png")
+    finally:
+        plt.close(fig)
     return out

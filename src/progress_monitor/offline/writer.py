@@ -12,6 +12,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
+from progress_monitor.atomic import temp_path
 from progress_monitor.broker import QueryInfo
 from progress_monitor.errors import StateError
 from progress_monitor.monitor import Decision
@@ -61,7 +62,7 @@ class RolloutLogWriter:
 
     def __init__(self, path: str | Path, *, meta: Mapping[str, Any] | None = None) -> None:
         self.path = Path(path)
-        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        self._tmp = temp_path(self.path)
         self._file: IO[str] | None = open(self._tmp, "w", encoding="utf-8")  # noqa: SIM115
         self._open_id: str | None = None
         self._open_task: str | None = None
