@@ -411,4 +411,4 @@ def test_undecodable_bytes_are_a_log_format_error(tmp_path):
     errors = []
     episodes = list(iter_episodes([path], on_error=errors.append))
     assert [e.episode_id for e in episodes] == ["ep1"]
-    assert len(errors) == 1 and errors[0].detail.startswith("cannot read the rest of the file: 'utf-8' codec")
+    assert [(e.line, e.detail) for e in errors] == [(3, "not valid UTF-8 at byte 10000")]

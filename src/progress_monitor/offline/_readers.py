@@ -23,15 +23,33 @@ __all__ = ["read_rollout"]
 Fail = Callable[[LogFormatError], None]
 
 
+def _json_line(raw: bytes) -> Any:
+    """One line's JSON value; raises ``ValueError`` naming what is wrong with it."""
+    try:
+        line = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ValueError(f"not valid UTF-8 at byte {err.start}") from None
+    try:
+        return json.loads(line)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"not valid JSON at column {err.colno}: {err.msg}") from None
+    except RecursionError:
+        raise ValueError("not readable JSON: nested too deeply") from None
+    except ValueError as err:  # an integer of more than sys.get_int_max_str_digits() digits
+        raise ValueError(f"not readable JSON: {err}") from None
+
+
 def _json_lines(path: Path, fail: Fail) -> Iterator[tuple[int, dict[str, Any]]]:
-    with open(path, encoding="utf-8") as file:
-        for lineno, line in enumerate(file, 1):
-            if not line.strip():
+    # Bytes, decoded line by line: one bad line (bad UTF-8, too deep, too many digits) is skipped
+    # and reported, the rest of the file is read.
+    with open(path, "rb") as file:
+        for lineno, raw in enumerate(file, 1):
+            if not raw.strip():
                 continue
             try:
-                record = json.loads(line.rstrip("\r\n"))
-            except json.JSONDecodeError as err:
-                fail(LogFormatError(path, lineno, f"not valid JSON at column {err.colno}: {err.msg}"))
+                record = _json_line(raw.rstrip(b"\r\n"))
+            except ValueError as err:
+                fail(LogFormatError(path, lineno, str(err)))
                 continue
             if not isinstance(record, dict):
                 fail(
@@ -93,14 +111,16 @@ def read_rollout(path: Path, fail: Fail) -> Iterator[Episode]:
         kind = record.get("type")
         if kind == "header":
             if record.get("format") != ROLLOUT_FORMAT or record.get("version") != ROLLOUT_VERSION:
+                # Another schema: its records are not read as if they were ours.
                 fail(
                     LogFormatError(
                         path,
                         lineno,
                         f"unsupported header (expected format {ROLLOUT_FORMAT!r} "
-                        f"version {ROLLOUT_VERSION}): {record!r:.80}",
+                        f"version {ROLLOUT_VERSION}; the rest of the file is not read): {record!r:.80}",
                     )
                 )
+                break
             continue
         if kind not in ("query", "episode"):
             fail(

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
 
-from progress_monitor.offline._readers import _json_lines, _missing, _text
+from progress_monitor.offline._readers import _json_line, _json_lines, _missing, _text
 from progress_monitor.offline.logs import (
     _SPR_REQUIRED,
     Episode,
@@ -62,35 +62,40 @@ class _Run:
     length: int = 1
 
 
-def _spr_frames(path: Path, fail: Fail) -> tuple[Mapping[str, Any], Iterator[tuple[int, Any]]]:
-    with open(path, encoding="utf-8") as file:
-        head = file.read(1)
-        while head and head.isspace():
-            head = file.read(1)
-    if head == "{":
-        with open(path, encoding="utf-8") as file:
-            first = file.readline()
+def _whole_json(path: Path) -> Any:
+    """The file as one JSON value; raises ``ValueError`` naming what is wrong with it."""
+    try:
+        return _json_line(path.read_bytes())
+    except ValueError as err:
+        raise ValueError(str(err).replace(" at column", " (the whole file) at column", 1)) from None
+
+
+def _spr_frames(path: Path, fail: Fail) -> tuple[Mapping[str, Any], Iterator[tuple[int, Any]]] | None:
+    """The file's metadata and frames; ``None`` (reported) when it holds no SPR log at all."""
+    with open(path, "rb") as file:
+        first = next((line for line in file if line.strip()), b"")
+    if first.lstrip()[:1] == b"{":
         try:
             json.loads(first)
-        except json.JSONDecodeError:
-            pass  # a pretty-printed object: read as a whole below
+        except (ValueError, RecursionError):
+            pass  # a pretty-printed object (or a bad first line): read as a whole below
         else:
             try:
-                whole = json.loads(Path(path).read_text(encoding="utf-8"))
-            except json.JSONDecodeError:
+                whole = _whole_json(path)
+            except ValueError:
                 return {}, iter(_json_lines(path, fail))  # JSON Lines of frames
             if isinstance(whole, dict) and "frames" not in whole:
                 return {}, iter([(1, whole)])
     try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        fail(LogFormatError(path, err.lineno, f"not valid JSON at column {err.colno}: {err.msg}"))
-        return {}, iter(())
+        data = _whole_json(path)
+    except ValueError as err:
+        fail(LogFormatError(path, 0, str(err)))
+        return None
     if isinstance(data, dict):
         frames = data.get("frames")
         if not isinstance(frames, list):
             fail(LogFormatError(path, 0, "an SPR log object must hold a 'frames' list"))
-            return {}, iter(())
+            return None
         meta = {k: v for k, v in data.items() if k != "frames"}
         return meta, iter((0, f) for f in frames)
     if not isinstance(data, list):
@@ -99,7 +104,7 @@ def _spr_frames(path: Path, fail: Fail) -> tuple[Mapping[str, Any], Iterator[tup
                 path, 0, f"an SPR log must be a list of frames, actual type: {type(data).__name__}"
             )
         )
-        return {}, iter(())
+        return None
     return {}, iter((0, f) for f in data)
 
 
@@ -150,7 +155,10 @@ def _split(run: _Run, k: int | None, last: bool, notes: list[str]) -> list[int]:
 
 def read_spr(path: Path, fail: Fail, query_every: int | None, state: SprReadState) -> Iterator[Episode]:
     """The episode of one public SPR per-frame log (one file, one episode)."""
-    meta, frames = _spr_frames(path, fail)
+    read = _spr_frames(path, fail)
+    if read is None:  # the file holds no SPR log: no episode (not one empty episode)
+        return
+    meta, frames = read
     runs: list[_Run] = []
     seen_done = False
     any_done_field = False

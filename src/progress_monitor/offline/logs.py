@@ -158,7 +158,8 @@ def expand_sources(sources: Iterable[str | Path]) -> Iterator[Path]:
         if path.is_file():
             found = [path]
         elif path.is_dir():
-            found = sorted(p for p in path.rglob("*") if p.is_file() and p.suffix in _LOG_SUFFIXES)
+            # rglob raises OSError (PermissionError) on a folder it cannot list: left to the caller
+            found = sorted(p for p in path.rglob("*") if p.suffix in _LOG_SUFFIXES and p.is_file())
         else:
             found = sorted(Path(p) for p in glob.glob(str(source), recursive=True) if Path(p).is_file())
             if not found:
@@ -175,19 +176,22 @@ def detect_format(path: str | Path) -> LogFormat:
     Raises:
         LogFormatError: the file is empty or holds neither format.
     """
-    with open(path, encoding="utf-8") as file:
-        first = ""
+    with open(path, "rb") as file:
+        raw = b""
         for line in file:
             if line.strip():
-                first = line.strip()
+                raw = line.strip()
                 break
-    if not first:
+    if not raw:
         raise LogFormatError(path, 0, "the file is empty")
+    first = raw.decode("utf-8", errors="replace")  # a bad byte is reported by the reader, per line
     if first.startswith("["):
         return "spr"
+    if not first.startswith("{"):
+        raise LogFormatError(path, 1, "not a log: the first line is neither a JSON object nor an array")
     try:
         record = json.loads(first)
-    except json.JSONDecodeError:
+    except (ValueError, RecursionError):
         return "spr"  # a pretty-printed JSON object: the spr {"frames": [...]} layout
     if isinstance(record, dict) and record.get("type") in _RECORD_TYPES:
         return "rollout"
