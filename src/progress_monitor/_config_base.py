@@ -85,14 +85,20 @@ class _Config(BaseModel):
 
     @classmethod
     def model_validate(cls, obj: Any, **kwargs: Any) -> Any:
+        token = _NESTING.set(_NESTING.get() + 1)  # nested configs' __init__ leave the error to us
         try:
             return super().model_validate(obj, **kwargs)
         except ValidationError as err:
             raise as_config_error(err) from None
+        finally:
+            _NESTING.reset(token)
 
     @classmethod
     def model_validate_json(cls, json_data: str | bytes | bytearray, **kwargs: Any) -> Any:
+        token = _NESTING.set(_NESTING.get() + 1)
         try:
             return super().model_validate_json(json_data, **kwargs)
         except ValidationError as err:
             raise as_config_error(err) from None
+        finally:
+            _NESTING.reset(token)

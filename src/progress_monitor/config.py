@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal
@@ -47,6 +48,13 @@ class RewindConfig(_Config):
     max_rewinds: int | None = Field(None, ge=0, description="rewinds per episode; None = no limit")
     replay_horizon: int = Field(24, ge=1, description="actions undone by reverse_replay")
     replay_gripper: GripperReplay = "hold"
+
+    @field_validator("instruction")
+    @classmethod
+    def _not_blank(cls, value: str) -> str:
+        if not value.strip():  # what RewindScheduler refuses
+            raise ValueError("must not be blank")
+        return value
 
 
 def _detector_config(data: Any, where: str) -> DetectorConfig:
@@ -178,7 +186,23 @@ class MonitorConfig(_Config):
         if text.startswith("preset:"):
             return cls.preset(text.removeprefix("preset:"))
         try:
-            data = Path(path).read_text(encoding="utf-8")
+            raw = Path(path).read_bytes()
         except OSError as err:
             raise ConfigError("path", text, f"cannot read config file: {err.strerror}") from None
-        return cls.model_validate_json(data)  # type: ignore[no-any-return]
+        try:
+            data = json.loads(raw.decode("utf-8"))
+        except UnicodeDecodeError as err:
+            detail = (
+                f"the config file is not valid UTF-8 (byte {err.start}: {raw[err.start : err.start + 1]!r})"
+            )
+            raise ConfigError("path", text, detail) from None
+        except (ValueError, RecursionError) as err:  # JSONDecodeError, too many digits, too deep
+            where = (
+                f" at line {err.lineno} column {err.colno}" if isinstance(err, json.JSONDecodeError) else ""
+            )
+            detail = f"the config file is not valid JSON{where}: {getattr(err, 'msg', err)}"
+            raise ConfigError("path", text, detail) from None
+        if not isinstance(data, dict):
+            kind = type(data).__name__
+            raise ConfigError("path", text, f"the config file must hold a JSON object, actual type: {kind}")
+        return cls.model_validate(data)  # type: ignore[no-any-return]
