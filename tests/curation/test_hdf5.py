@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from spr_reference.curation import GoalSpec, task_structure_from_settings
+from spr_reference.curation.hdf5 import task_structure_from_bddl
 
 _BDDL = """(define (problem LIBERO_Tabletop_Manipulation)
   (:objects akita_black_bowl_1 - akita_black_bowl plate_1 - plate)
@@ -29,11 +30,9 @@ def test_robosuite_tasks(env_class: str, goals: tuple[GoalSpec, ...]) -> None:
     assert structure is not None and structure.goals == goals
 
 
-def test_libero_goals_from_bddl(tmp_path: Path) -> None:
+def test_libero_task_structure_from_bddl() -> None:
     pytest.importorskip("scipy")  # the harness's object naming lives beside its geometry
-    path = tmp_path / "task.bddl"
-    path.write_text(_BDDL)
-    structure = task_structure_from_settings({"task": {"family": "libero", "bddl_file": str(path)}})
+    structure = task_structure_from_bddl(_BDDL)
     assert structure is not None
     assert structure.goals == (
         GoalSpec("on", "akita black bowl", "plate"),
@@ -43,8 +42,10 @@ def test_libero_goals_from_bddl(tmp_path: Path) -> None:
 
 def test_non_pick_place_goals_give_none(tmp_path: Path) -> None:
     pytest.importorskip("scipy")
-    path = tmp_path / "task.bddl"
-    path.write_text(_BDDL.replace("(On akita_black_bowl_1 plate_1)", "(Open microwave_1)"))
-    assert task_structure_from_settings({"task": {"family": "libero", "bddl_file": str(path)}}) is None
-    assert task_structure_from_settings({"task": {"family": "libero", "bddl_file": "/nonexistent"}}) is None
+    assert (
+        task_structure_from_bddl(_BDDL.replace("(On akita_black_bowl_1 plate_1)", "(Open microwave_1)"))
+        is None
+    )
+    assert task_structure_from_bddl("(define (problem x))") is None
+    assert task_structure_from_settings({"task": {"family": "libero", "name": "no_such_suite/0"}}) is None
     assert task_structure_from_settings({}) is None

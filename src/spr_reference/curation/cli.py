@@ -11,15 +11,17 @@ Registered in :mod:`spr_reference.cli` by ``add_curate_parser(commands)``.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, cast
 
 from spr_reference.curation.depth import DEPTH_FAR, DEPTH_NEAR
 from spr_reference.curation.sources.cli import add_source_arguments, run_sources, wants_sources
 
-__all__ = ["add_curate_parser", "build_pipeline", "run_curate"]
+__all__ = ["add_curate_parser", "build_pipeline", "clear_records_folder", "run_curate"]
 
 _log = logging.getLogger("spr.curate")
 
@@ -99,7 +101,12 @@ def add_curate_parser(subparsers: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="leave out demos that cannot be curated (logged, listed in the manifest) instead of failing",
     )
-    p.add_argument("--overwrite", action="store_true", help="delete the output folder first")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the records in OUT (only an spr-records folder, never one holding the input; "
+        "deleted once the input has been read)",
+    )
     p.add_argument(
         "--preview", type=int, default=0, metavar="N", help="also write N PNG previews to OUT/preview"
     )
@@ -179,6 +186,50 @@ def _settings(args: argparse.Namespace, episodes: list[Any]) -> dict[str, Any]:
     return out
 
 
+def clear_records_folder(out: Path, *, keep: Sequence[Path | None] = ()) -> None:
+    """Delete ``out`` for ``--overwrite``, but only when it is a records folder we wrote.
+
+    Nothing is deleted when ``out`` does not exist or is an empty folder.
+
+    Raises:
+        CurationError: ``out`` is a file, a non-empty folder without a valid ``manifest.json`` (not
+            one of ours), or holds (or is) a path of ``keep`` (the input demos, the annotations).
+    """
+    from spr_reference.curation.errors import CurationError
+    from spr_reference.curation.records import MANIFEST
+
+    if not out.exists() and not out.is_symlink():
+        return
+    if out.is_symlink() or not out.is_dir():
+        raise CurationError(f"--overwrite: {out} is not a folder; refusing to delete it")
+    if not any(out.iterdir()):
+        return
+    root = out.resolve()
+    for path in keep:
+        if path is not None and path.resolve().is_relative_to(root):
+            raise CurationError(f"--overwrite: {out} holds the input {path}; refusing to delete it")
+    if not _ours(out):
+        raise CurationError(
+            f"--overwrite: {out} is not a records folder (no {MANIFEST}); refusing to delete it"
+        )
+    shutil.rmtree(out)
+
+
+def _ours(out: Path) -> bool:
+    """Whether ``out`` holds our records (a manifest that validates) or our SPRVLA layout."""
+    from spr_reference.curation.records import read_manifest
+    from spr_reference.curation.sprvla import FORMAT as SPRVLA
+    from spr_reference.curation.sprvla import FORMAT_VERSION as SPRVLA_VERSION
+
+    try:
+        data = json.loads((out / "manifest.json").read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return False
+    if isinstance(data, dict) and (data.get("format"), data.get("version")) == (SPRVLA, SPRVLA_VERSION):
+        return True
+    return read_manifest(out) is not None  # raises CurationError for a tampered one
+
+
 def run_curate(args: argparse.Namespace) -> int:
     """Run ``spr curate``; returns the exit status (errors are logged, naming demo and frame)."""
     from spr_reference.curation.errors import CurationError
@@ -188,8 +239,6 @@ def run_curate(args: argparse.Namespace) -> int:
     from spr_reference.sim.recording import DemoFileError
 
     try:
-        if args.overwrite and args.out.exists():
-            shutil.rmtree(args.out)
         if wants_sources(args):  # LIBERO, no-noops or LeRobot input, or SPRVLA output
             return run_sources(args)
         episodes = read_hdf5_episodes(args.demos, include_failed=args.include_failed)
@@ -200,6 +249,8 @@ def run_curate(args: argparse.Namespace) -> int:
                 args.demos,
             )
         pipeline = build_pipeline(args, episodes)
+        if args.overwrite:
+            clear_records_folder(args.out, keep=[args.demos, args.annotations])
         summary = write_records(
             episodes,
             args.out,

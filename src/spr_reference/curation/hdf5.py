@@ -7,7 +7,8 @@ grip pixels from ``obs/grip_pixel`` (``-1`` = off-screen becomes NaN), frames fr
 from ``obs/eye_in_hand_image`` when recorded, the gripper signal from the gripper command ``actions[:, 6]``,
 the finger gap from ``obs/gripper_qpos`` (``q[0] - q[1]``),
 and the task's goals from the recorded task settings (robosuite tasks by name; LIBERO tasks from the
-goal section of their BDDL file).
+goal section of their BDDL file, looked up by task name in the installed benchmark: a file path
+written inside a demo file is never opened).
 """
 
 from __future__ import annotations
@@ -40,19 +41,38 @@ _PREDICATE: Final = re.compile(r"\((\w+)((?:\s+[^\s()]+)*)\s*\)")
 def task_structure_from_settings(env_args: Mapping[str, Any]) -> TaskStructure | None:
     """The goals of the recorded task, or ``None`` when they are not all pick-and-place.
 
+    A LIBERO task's BDDL file is the installed benchmark's file for the recorded task name
+    (``env_args["task"]["name"]``, e.g. ``"libero_object/3"``); the path recorded beside it is
+    ignored. Without LIBERO installed, or for an unknown name, the result is ``None``.
+
     Example:
         >>> task_structure_from_settings({"task": {"family": "robosuite", "env_class": "Lift"}}).goals
         (GoalSpec(relation='lift', obj='red cube', target=None),)
     """
-    task = env_args.get("task") or {}
+    task = env_args.get("task") if isinstance(env_args, Mapping) else None
+    if not isinstance(task, Mapping):
+        return None
     if task.get("family") == "robosuite":
         known = _ROBOSUITE_GOALS.get(str(task.get("env_class")))
         return TaskStructure(known) if known else None
-    bddl = task.get("bddl_file")
-    if not bddl or not os.path.isfile(bddl):
+    if task.get("family") != "libero" or not isinstance(task.get("name"), str):
+        return None
+    bddl = _installed_bddl(task["name"])
+    if bddl is None:
         return None
     with open(bddl, encoding="utf-8") as fh:
         return task_structure_from_bddl(fh.read())
+
+
+def _installed_bddl(name: str) -> str | None:
+    """The installed benchmark's BDDL file of LIBERO task ``name``, or ``None``."""
+    from spr_reference.sim.tasks import get_task
+
+    try:
+        spec = get_task(name)
+    except (ImportError, KeyError):  # LIBERO not installed, or no such task
+        return None
+    return spec.bddl_file if spec.family == "libero" else None
 
 
 def task_structure_from_bddl(text: str) -> TaskStructure | None:

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from progress_monitor.atomic import atomic_path
 from progress_monitor.plan import Plan
 from spr_reference.curation.episode import GRID_SIZE
 
@@ -61,8 +62,11 @@ def draw_plan(
     caption = "\n".join(textwrap.shorten(line, 60) for line in lines)
     ax.set_xlabel(caption, fontsize=7, loc="left")
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png")
+    finally:
+        plt.close(fig)
 
 
 def write_previews(dataset: Any, out_dir: str | os.PathLike[str], count: int) -> list[str]:

@@ -32,6 +32,7 @@ import io
 import json
 import logging
 import os
+import re
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,6 +41,7 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
+from progress_monitor.atomic import atomic_write, remove_stale_temps
 from progress_monitor.plan import Plan
 from spr_reference.curation.episode import Episode
 from spr_reference.curation.errors import CurationError
@@ -48,16 +50,20 @@ from spr_reference.curation.pipeline import CurationPipeline
 __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
+    "MANIFEST",
     "Record",
     "RecordDataset",
     "WriteSummary",
     "iter_records",
+    "read_manifest",
     "write_records",
 ]
 
 FORMAT: Final = "spr-records"
 FORMAT_VERSION: Final = 1
 MANIFEST: Final = "manifest.json"
+_SHARD_NAME: Final = re.compile(r"shard-\d{5}")
+_SHARD_FILE: Final = re.compile(r"shard-\d{5}\.(?:jsonl|images\.npy|wrist\.npy)")
 _log = logging.getLogger("spr.curate")
 
 
@@ -87,29 +93,54 @@ def _sha256(path: Path) -> str:
 
 
 def _atomic_write(path: Path, payload: bytes) -> dict[str, Any]:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(payload)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    atomic_write(path, payload)
     return {"bytes": len(payload), "sha256": hashlib.sha256(payload).hexdigest()}
 
 
-def _load_manifest(out: Path) -> dict[str, Any] | None:
-    path = out / MANIFEST
-    if not path.exists():
+def _manifest_problem(data: Any) -> str | None:
+    """What is wrong with a manifest's layout; every file it names must be a shard file of ours.
+
+    A tampered manifest must never make a reader or a rerun touch a file outside the folder: shard
+    names are ``shard-NNNNN`` and file names that shard's own (no separator, no ``..``).
+    """
+    if not isinstance(data, dict) or data.get("format") != FORMAT or data.get("version") != FORMAT_VERSION:
+        return f"not an {FORMAT} v{FORMAT_VERSION} manifest"
+    shards = data.get("shards")
+    if not isinstance(shards, dict) or not isinstance(data.get("settings"), dict):
+        return "'shards' and 'settings' must be JSON objects"
+    for name, entry in shards.items():
+        if _SHARD_NAME.fullmatch(name) is None:
+            return f"unexpected shard name {name!r} (expected shard-NNNNN)"
+        files = entry.get("files") if isinstance(entry, dict) else None
+        if not isinstance(files, dict):
+            return f"shard {name!r}: 'files' must be a JSON object"
+        for file, info in files.items():
+            if not isinstance(file, str) or _SHARD_FILE.fullmatch(file) is None or not file.startswith(name):
+                return f"shard {name!r} names a file that is not one of its own: {file!r}"
+            if not isinstance(info, dict) or not isinstance(info.get("bytes"), int):
+                return f"shard {name!r}: file {file!r} needs 'bytes' and 'sha256'"
+            if not isinstance(info.get("sha256"), str):
+                return f"shard {name!r}: file {file!r} needs 'bytes' and 'sha256'"
+    return None
+
+
+def read_manifest(out: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The manifest of records folder ``out``, validated; ``None`` when there is none.
+
+    Raises:
+        CurationError: the manifest is unreadable, of another format, or names a file that is not
+            one of the folder's own shard files.
+    """
+    path = Path(out) / MANIFEST
+    if not path.is_file():
         return None
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise CurationError(f"{path}: the manifest is not valid JSON ({err.msg})") from None
-    if data.get("format") != FORMAT or data.get("version") != FORMAT_VERSION:
-        raise CurationError(f"{path}: not an {FORMAT} v{FORMAT_VERSION} manifest")
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except (ValueError, RecursionError) as err:  # bad UTF-8 or JSON
+        raise CurationError(f"{path}: the manifest is not valid JSON ({err})") from None
+    problem = _manifest_problem(data)
+    if problem is not None:
+        raise CurationError(f"{path}: {problem}")
     return dict(data)
 
 
@@ -160,7 +191,9 @@ def write_records(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     settings = json.loads(json.dumps({**settings, "demos_per_shard": demos_per_shard}))
-    manifest = _load_manifest(out)
+    manifest = read_manifest(out)
+    for stale in remove_stale_temps(out):
+        _log.info("removed %s (left by an interrupted run)", stale)
     if manifest is not None and manifest.get("settings") != settings:
         raise CurationError(
             f"{out} holds records written with other settings ({manifest.get('settings')}); "
@@ -326,7 +359,7 @@ class RecordDataset:
 
     def __init__(self, out_dir: str | os.PathLike[str]) -> None:
         self.root = Path(out_dir)
-        manifest = _load_manifest(self.root)
+        manifest = read_manifest(self.root)
         if manifest is None:
             raise CurationError(f"{self.root}: no {MANIFEST}; not a records folder")
         self.settings: dict[str, Any] = manifest["settings"]

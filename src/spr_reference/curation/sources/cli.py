@@ -97,7 +97,7 @@ def _open(args: argparse.Namespace) -> Any:
 
 def run_sources(args: argparse.Namespace) -> int:
     """Curate a dataset into records or SPRVLA examples; raises what ``run_curate`` reports."""
-    from spr_reference.curation.cli import _settings, build_pipeline
+    from spr_reference.curation.cli import _settings, build_pipeline, clear_records_folder
     from spr_reference.curation.preview import write_previews
     from spr_reference.curation.records import RecordDataset, write_records
     from spr_reference.curation.sources import LazyEpisodes
@@ -114,6 +114,8 @@ def run_sources(args: argparse.Namespace) -> int:
         episodes = LazyEpisodes(source)
         settings = {**_settings(args, []), "source": source.settings(), "wrist": not args.no_wrist}
     pipeline = build_pipeline(args, [])
+    if args.overwrite:  # only now that the input has been opened
+        clear_records_folder(args.out, keep=[args.demos, args.annotations])
     common = {
         "settings": settings,
         "demos_per_shard": args.demos_per_shard,
