@@ -22,9 +22,21 @@ __all__ = ["main"]
 _log = logging.getLogger("spr")
 
 
+def _collect_target_problem(out: Path, overwrite: bool) -> str | None:
+    """Why ``spr collect`` must not write ``out`` (checked before any episode runs), else ``None``."""
+    if out.is_dir():
+        return f"--out must name a file, actual value: {str(out)!r} is a directory"
+    if out.exists() and not overwrite:
+        return f"{out} already exists; pass --overwrite to replace it (or choose another --out)"
+    if not out.parent.is_dir() and out.parent.exists():
+        return f"--out: {str(out.parent)!r} is not a directory"
+    return None
+
+
 def _collect(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from progress_monitor.atomic import remove_stale_temps
     from spr_reference.sim.env import EnvConfig, make_env
     from spr_reference.sim.expert import ExpertConfig, ScriptedExpert
     from spr_reference.sim.recording import DemoRecorder, DemoWriter
@@ -36,6 +48,12 @@ def _collect(args: argparse.Namespace) -> int:
                 "--%s needs --image-size > 0 (the policy image size), actual value: %s", flag, args.image_size
             )
             return 2
+    problem = _collect_target_problem(args.out, args.overwrite)
+    if problem is not None:
+        _log.error("%s", problem)
+        return 2
+    for stale in remove_stale_temps(args.out.parent):
+        _log.info("removed %s (left by an interrupted run)", stale)
     config = EnvConfig(image_size=args.image_size or 128)
     env = make_env(args.task, config)
     expert = ScriptedExpert(env, ExpertConfig(chunk_size=args.chunk))
@@ -101,6 +119,7 @@ def _parser() -> argparse.ArgumentParser:
     collect.add_argument("--task", required=True, help="e.g. lift, stack, libero_object/0")
     collect.add_argument("--episodes", type=int, default=50, help="episodes to run (default 50)")
     collect.add_argument("--out", type=Path, required=True, help="output .hdf5 file (written atomically)")
+    collect.add_argument("--overwrite", action="store_true", help="replace --out if it exists (else refused)")
     collect.add_argument(
         "--image-size",
         type=int,

@@ -19,8 +19,10 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -29,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from progress_monitor.atomic import atomic_path
 from spr_reference.sim.camera import IMAGE_ORIENTATION, render_with_depth
 from spr_reference.sim.demo_format import (
     _FRAME_KEYS,
@@ -145,7 +148,7 @@ class DemoWriter:
         self, path: str | os.PathLike[str], *, task: str, instruction: str, env_args: dict[str, Any]
     ) -> None:
         self.path = Path(path)
-        self._tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        self._written = contextlib.ExitStack()  # holds the atomic_path of the file being written
         self._task = task
         self._instruction = instruction
         self._env_args = env_args
@@ -155,7 +158,12 @@ class DemoWriter:
     def __enter__(self) -> DemoWriter:
         h5py = _h5py()
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = h5py.File(self._tmp, "w")
+        tmp = self._written.enter_context(atomic_path(self.path))
+        try:
+            self._file = h5py.File(tmp, "w")
+        except BaseException:
+            self._written.close()
+            raise
         data = self._file.create_group("data")
         data.attrs.update(
             {
@@ -231,9 +239,10 @@ class DemoWriter:
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
         file, self._file = self._file, None
-        if file is not None:
-            file.close()
-        if exc_type is None:
-            os.replace(self._tmp, self.path)
-        elif self._tmp.exists():
-            self._tmp.unlink()
+        try:
+            if file is not None:
+                file.close()
+        except BaseException:
+            self._written.__exit__(*sys.exc_info())  # removes the temporary file
+            raise
+        self._written.__exit__(exc_type, exc, tb)  # moves it into place, or (on an exception) removes it
