@@ -39,14 +39,16 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
 
 from progress_monitor._extras import install_hint
+from spr_reference.sim.hdf5_checks import H5_READ_ERRORS, MAX_DIM, HDF5Reader, check_superblock
 
 __all__ = [
     "DEPTH_KEY",
@@ -131,61 +133,57 @@ class DemoFile:
         return len(self.demos)
 
 
-def _check(cond: bool, path: str | os.PathLike[str], where: str, detail: str) -> None:
-    if not cond:
+def _failer(path: str | os.PathLike[str]) -> Callable[[str, str], NoReturn]:
+    def fail(where: str, detail: str) -> NoReturn:
         raise DemoFileError(path, where, detail)
 
+    return fail
 
-def _read_demo(path: str | os.PathLike[str], where: str, group: Any) -> Demo:
-    for key in ("states", "actions", "dones", "obs"):
-        _check(key in group, path, where, f"missing {key!r}")
+
+def _finite(reader: HDF5Reader, value: NDArray[Any], where: str) -> NDArray[Any]:
+    reader.check(bool(np.all(np.isfinite(value))), "contains NaN or infinite values", where)
+    return value
+
+
+def _read_demo(reader: HDF5Reader, where: str, group: Any) -> Demo:
     attrs = group.attrs
-    for key in ("num_samples", "success", "init_state", "instruction"):
-        _check(key in attrs, path, where, f"missing attribute {key!r}")
-    n = int(attrs["num_samples"])
-    actions = np.asarray(group["actions"][()])
-    _check(
-        actions.ndim == 2 and actions.shape[1] == 7,
-        path,
-        f"{where}/actions",
-        f"must have shape (N, 7), actual shape: {actions.shape}",
+    n = reader.attr(attrs, "num_samples", int, where)
+    reader.check(
+        0 <= n <= MAX_DIM, f"attribute 'num_samples' must be in [0, {MAX_DIM}], actual value: {n}", where
     )
-    _check(
-        actions.shape[0] == n, path, f"{where}/actions", f"has {actions.shape[0]} rows but num_samples is {n}"
+    success = reader.attr(attrs, "success", bool, where)
+    init_state = reader.attr(attrs, "init_state", int, where)
+    instruction = reader.attr(attrs, "instruction", str, where)
+    init_seed = reader.attr(attrs, "init_seed", int, where, default=None)
+    actions = _finite(
+        reader, reader.array(group, "actions", (n, 7), "f", f"{where}/actions"), f"{where}/actions"
     )
-    _check(bool(np.all(np.isfinite(actions))), path, f"{where}/actions", "contains NaN or infinite values")
-    states = np.asarray(group["states"][()])
-    _check(
-        states.ndim == 2 and states.shape[0] == n,
-        path,
-        f"{where}/states",
-        f"must have {n} rows, actual shape: {states.shape}",
-    )
-    dones = np.asarray(group["dones"][()])
-    _check(
-        dones.shape == (n,), path, f"{where}/dones", f"must have shape ({n},), actual shape: {dones.shape}"
-    )
+    states = reader.array(group, "states", (n, None), "f", f"{where}/states")
+    _finite(reader, states, f"{where}/states")
+    dones = reader.array(group, "dones", (n,), "biu", f"{where}/dones")
+    reader.check(bool(np.isin(dones, (0, 1)).all()), "must hold only 0 and 1", f"{where}/dones")
+    group_obs = reader.member(group, "obs", "group")
     obs: dict[str, NDArray[Any]] = {}
     for key, width in _OBS_WIDTHS.items():
-        _check(key in group["obs"], path, f"{where}/obs", f"missing {key!r}")
-        value = np.asarray(group["obs"][key][()])
-        _check(
-            value.shape == (n, width),
-            path,
-            f"{where}/obs/{key}",
-            f"must have shape ({n}, {width}), actual shape: {value.shape}",
-        )
-        obs[key] = value
-    if IMAGE_KEY in group["obs"]:
-        images = group["obs"][IMAGE_KEY]
-        _check(
+        at = f"{where}/obs/{key}"
+        with reader.at(f"{where}/obs"):
+            value = reader.array(group_obs, key, (n, width), "iu" if key == "grip_pixel" else "f", at)
+        obs[key] = _finite(reader, value, at)
+    pixels = obs["grip_pixel"]
+    reader.check(
+        bool(((pixels >= -1) & (pixels <= 255)).all()),
+        "must hold values in [-1, 255]",
+        f"{where}/obs/grip_pixel",
+    )
+    if IMAGE_KEY in group_obs:
+        images = reader.member(group_obs, IMAGE_KEY, "dataset")
+        reader.check(
             images.ndim == 4 and images.shape[0] == n and images.shape[3] == 3 and images.dtype == np.uint8,
-            path,
-            f"{where}/obs/{IMAGE_KEY}",
             f"must be uint8 (N, H, W, 3), actual: {images.shape} {images.dtype}",
+            f"{where}/obs/{IMAGE_KEY}",
         )
-        obs[IMAGE_KEY] = np.asarray(images[()])
-    for key, value in _read_optional_frames(path, where, group["obs"], n, obs.get(IMAGE_KEY)).items():
+        obs[IMAGE_KEY] = reader.read(images, f"{where}/obs/{IMAGE_KEY}")
+    for key, value in _read_optional_frames(reader, where, group_obs, n, obs.get(IMAGE_KEY)).items():
         obs[key] = value
     return Demo(
         name=where.rsplit("/", 1)[-1],
@@ -193,126 +191,137 @@ def _read_demo(path: str | os.PathLike[str], where: str, group: Any) -> Demo:
         actions=actions,
         dones=dones,
         obs=obs,
-        success=bool(attrs["success"]),
-        init_state=int(attrs["init_state"]),
-        instruction=str(attrs["instruction"]),
-        init_seed=int(attrs["init_seed"]) if "init_seed" in attrs else None,
+        success=success,
+        init_state=init_state,
+        instruction=instruction,
+        init_seed=init_seed,
     )
 
 
 def _read_optional_frames(
-    path: str | os.PathLike[str], where: str, group: Any, n: int, images: NDArray[np.uint8] | None
+    reader: HDF5Reader, where: str, group: Any, n: int, images: NDArray[np.uint8] | None
 ) -> dict[str, NDArray[Any]]:
     """The depth and wrist datasets of one demo's ``obs`` group, validated (absent ones left out)."""
     out: dict[str, NDArray[Any]] = {}
     size = None if images is None else tuple(images.shape[1:3])
     if DEPTH_KEY in group:
-        depth = group[DEPTH_KEY]
+        depth = reader.member(group, DEPTH_KEY, "dataset")
         at = f"{where}/obs/{DEPTH_KEY}"
-        _check(
+        reader.check(
             depth.ndim == 3 and depth.shape[0] == n and depth.dtype in _DEPTH_DTYPES,
-            path,
-            at,
             f"must be float16 or float32 ({n}, H, W), actual: {depth.shape} {depth.dtype}",
+            at,
         )
-        _check(
+        reader.check(
             size is None or tuple(depth.shape[1:]) == size,
-            path,
-            at,
             f"must match the policy image size {size}, actual: {tuple(depth.shape[1:])}",
-        )
-        values = np.asarray(depth[()])
-        _check(
-            bool(np.all(np.isfinite(values)) and np.all(values > 0)),
-            path,
             at,
+        )
+        values = reader.read(depth, at)
+        reader.check(
+            bool(np.all(np.isfinite(values)) and np.all(values > 0)),
             "must hold finite positive distances (metres)",
+            at,
         )
         out[DEPTH_KEY] = values
     if WRIST_KEY in group:
-        wrist = group[WRIST_KEY]
+        wrist = reader.member(group, WRIST_KEY, "dataset")
         at = f"{where}/obs/{WRIST_KEY}"
-        _check(
+        reader.check(
             wrist.ndim == 4 and wrist.shape[0] == n and wrist.shape[3] == 3 and wrist.dtype == np.uint8,
-            path,
-            at,
             f"must be uint8 ({n}, H, W, 3), actual: {wrist.shape} {wrist.dtype}",
-        )
-        _check(
-            size is None or tuple(wrist.shape[1:3]) == size,
-            path,
             at,
-            f"must match the policy image size {size}, actual: {tuple(wrist.shape[1:3])}",
         )
-        out[WRIST_KEY] = np.asarray(wrist[()])
+        reader.check(
+            size is None or tuple(wrist.shape[1:3]) == size,
+            f"must match the policy image size {size}, actual: {tuple(wrist.shape[1:3])}",
+            at,
+        )
+        out[WRIST_KEY] = reader.read(wrist, at)
     return out
+
+
+def _demo_order(name: str) -> int:
+    suffix = name.split("_")[-1]
+    return int(suffix) if suffix.isdigit() and len(suffix) <= 9 else -1
 
 
 def read_demos(path: str | os.PathLike[str]) -> DemoFile:
     """Read and validate a demonstration file.
 
+    The work is bounded (see :mod:`spr_reference.sim.hdf5_checks`): a corrupt header is refused
+    before h5py opens the file and no dataset is read before its shape is checked.
+
     Raises:
         DemoFileError: the file is missing, unreadable (e.g. truncated), of another format, or
-            inconsistent; the message names the file and the HDF5 path of the problem.
+            inconsistent (wrong shapes or types, NaN values, a bool attribute that is not one);
+            the message names the file and the HDF5 path of the problem.
     """
     h5py = _h5py()
     if not Path(path).is_file():
         raise DemoFileError(path, "", "no such file" if not Path(path).exists() else "not a file")
+    fail = _failer(path)
+    try:
+        check_superblock(path, fail)
+    except OSError as err:
+        raise DemoFileError(path, "", f"cannot read the file ({err.strerror})") from None
     try:
         handle = h5py.File(path, "r")
-    except OSError as err:
+    except H5_READ_ERRORS as err:
         raise DemoFileError(path, "", f"not a readable HDF5 file ({err})") from None
-    with handle:
-        _check("data" in handle, path, "/", "missing group '/data' (not an spr-demos file)")
-        attrs = handle["data"].attrs
-        _check(
-            attrs.get("format") == FORMAT,
-            path,
-            "/data",
-            f"format must be {FORMAT!r}, actual value: {attrs.get('format')!r}",
-        )
-        version = int(attrs.get("format_version", -1))
-        _check(
-            version == FORMAT_VERSION,
-            path,
-            "/data",
-            f"format_version must be {FORMAT_VERSION}, actual value: {version}",
+    reader = HDF5Reader(fail, h5py, DemoFileError)
+    with reader.at("/"), handle:
+        return _read_file(reader, path, handle)
+
+
+def _read_file(reader: HDF5Reader, path: str | os.PathLike[str], handle: Any) -> DemoFile:
+    reader.check("data" in handle, "missing group '/data' (not an spr-demos file)")
+    data = reader.member(handle, "data", "group")
+    attrs = data.attrs
+    with reader.at("/data"):
+        fmt = attrs.get("format")
+        reader.check(fmt == FORMAT, f"format must be {FORMAT!r}, actual value: {fmt!r:.60}")
+        version = reader.attr(attrs, "format_version", int, "/data", default=-1)
+        reader.check(
+            version == FORMAT_VERSION, f"format_version must be {FORMAT_VERSION}, actual value: {version}"
         )
         try:
-            env_args = json.loads(str(attrs.get("env_args", "{}")))
-        except json.JSONDecodeError as err:
-            raise DemoFileError(path, "/data", f"env_args is not valid JSON ({err})") from None
-        groups: dict[str, tuple[Demo, ...]] = {}
-        for top in ("data", "failed"):
-            if top not in handle:
-                groups[top] = ()
-                continue
-            names = sorted(
-                handle[top], key=lambda s: int(s.split("_")[-1]) if s.split("_")[-1].isdigit() else -1
+            env_args = json.loads(reader.attr(attrs, "env_args", str, "/data", default="{}"))
+        except (ValueError, RecursionError) as err:
+            reader.fail("/data", f"env_args is not valid JSON ({err})")
+        reader.check(isinstance(env_args, dict), "env_args must be a JSON object")
+        task = reader.attr(attrs, "task", str, "/data", default="")
+        instruction = reader.attr(attrs, "instruction", str, "/data", default="")
+        total = reader.attr(attrs, "total", int, "/data", default=-1)
+    groups: dict[str, tuple[Demo, ...]] = {}
+    for top in ("data", "failed"):
+        if top not in handle:
+            groups[top] = ()
+            continue
+        with reader.at(f"/{top}"):
+            members = reader.member(handle, top, "group")
+            names = sorted(members, key=_demo_order)
+        demos = []
+        for name in names:
+            where = f"/{top}/{name}"
+            reader.check(
+                name.startswith("demo_") and name[5:].isdigit(),
+                "unexpected member (only demo_<i> groups are allowed)",
+                where,
             )
-            for name in names:
-                _check(
-                    name.startswith("demo_") and name[5:].isdigit(),
-                    path,
-                    f"/{top}/{name}",
-                    "unexpected member (only demo_<i> groups are allowed)",
-                )
-            try:
-                groups[top] = tuple(_read_demo(path, f"/{top}/{name}", handle[top][name]) for name in names)
-            except (OSError, KeyError) as err:
-                raise DemoFileError(path, f"/{top}", f"unreadable member ({err})") from None
-        total = int(attrs.get("total", -1))
-        _check(
-            total == len(groups["data"]),
-            path,
-            "/data",
-            f"attribute total is {total} but the file holds {len(groups['data'])} demos",
-        )
-        return DemoFile(
-            path=str(path),
-            task=str(attrs.get("task", "")),
-            instruction=str(attrs.get("instruction", "")),
-            env_args=env_args,
-            demos=groups["data"],
-            failed=groups["failed"],
-        )
+            with reader.at(where):
+                demos.append(_read_demo(reader, where, reader.member(members, name, "group")))
+        groups[top] = tuple(demos)
+    reader.check(
+        total == len(groups["data"]),
+        f"attribute total is {total} but the file holds {len(groups['data'])} demos",
+        "/data",
+    )
+    return DemoFile(
+        path=str(path),
+        task=task,
+        instruction=instruction,
+        env_args=env_args,
+        demos=groups["data"],
+        failed=groups["failed"],
+    )
