@@ -32,7 +32,9 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--variant", choices=variants, default=None,
                    help="override the config's variant")  # fmt: skip
     p.add_argument("--steps", type=int, default=None, help="override the config's number of steps")
-    p.add_argument("--no-resume", action="store_true", help="start afresh even if checkpoints exist")
+    p.add_argument(
+        "--no-resume", action="store_true", help="start afresh (refused when --out already holds a run)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=run_train)
     return p

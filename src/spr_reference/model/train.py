@@ -4,6 +4,10 @@ Only positions where the grammar leaves a choice count in the loss (forced marke
 nothing). The batch order is a function of ``(seed, step)``, so a resumed run sees exactly the
 batches an uninterrupted one would. Checkpoints go to ``<out>/checkpoints/step-NNNNNN.safetensors``
 (the last ``keep_checkpoints`` kept) and the final model to ``<out>/model.safetensors``.
+
+A resumed run keeps the ``metrics.jsonl`` records up to its checkpoint's step (rewritten
+atomically at each validation) and removes temporary files a killed run left; a run that must not
+resume (``resume=False``) refuses a folder that already holds one, so two runs never mix.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import torch
 import torch.nn.functional as F
 
 from progress_monitor.actions import BIN_CENTERS
+from progress_monitor.atomic import atomic_write, remove_stale_temps
 from spr_reference.model.augment import augment_batch, step_generator
 from spr_reference.model.checkpoint import load_checkpoint, load_optimizer, optimizer_path, save_checkpoint
 from spr_reference.model.config import TrainConfig
@@ -199,6 +204,29 @@ def latest_checkpoint(out: Path) -> Path | None:
     return found[-1] if found else None
 
 
+def _previous_run(out: Path) -> str | None:
+    """What of a training run ``out`` holds (``None``: nothing)."""
+    found = [name for name in ("model.safetensors", "metrics.jsonl") if (out / name).exists()]
+    if latest_checkpoint(out) is not None:
+        found.append("checkpoints/")
+    return ", ".join(found) or None
+
+
+def _kept_metrics(path: Path, upto: int) -> list[str]:
+    """The lines of ``metrics.jsonl`` for steps up to ``upto`` (a torn or foreign line is dropped)."""
+    if upto <= 0 or not path.is_file():
+        return []
+    kept = []
+    for line in path.read_bytes().decode("utf-8", errors="replace").splitlines():
+        try:
+            step = json.loads(line).get("step")
+        except (ValueError, RecursionError, AttributeError):
+            continue
+        if isinstance(step, int) and 0 < step <= upto:
+            kept.append(line)
+    return kept
+
+
 def train(
     samples: Sequence[Sample],
     config: TrainConfig,
@@ -217,7 +245,14 @@ def train(
         log: where progress lines go.
     """
     out = Path(out)
+    if not resume and (used := _previous_run(out)) is not None:
+        raise ModelError(
+            f"{out} already holds a training run ({used}); train into a new folder, "
+            "or resume it (without --no-resume)"
+        )
     out.mkdir(parents=True, exist_ok=True)
+    for stale in (*remove_stale_temps(out), *remove_stale_temps(out / "checkpoints")):
+        log(f"removed {stale} (left by an interrupted run)")
     torch.set_num_threads(config.threads)
     model_config = config.model_for_variant()
     if config.variant == "no_rewind":
@@ -274,6 +309,7 @@ def train(
     )
     losses: list[float] = []
     metrics: dict[str, float] = {}
+    metric_lines = _kept_metrics(out / "metrics.jsonl", start_step)
     bar = _progress(range(start_step, config.steps), config.progress)
     t0, seen = time.perf_counter(), 0
     for step in bar:
@@ -297,8 +333,8 @@ def train(
             metrics = evaluate(net, data, val_batches, model_config.max_instruction_tokens)
             record = {"step": done, "train_loss": float(np.mean(losses[-50:])), **metrics}
             record = {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in record.items()}
-            with open(out / "metrics.jsonl", "a") as f:
-                f.write(json.dumps(record) + "\n")
+            metric_lines.append(json.dumps(record))
+            atomic_write(out / "metrics.jsonl", "\n".join(metric_lines) + "\n")
             log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in record.items()))
         if done % config.checkpoint_every == 0 or done == config.steps:
             info = {"step": done, "variant": config.variant, "metrics": metrics, "train": config.model_dump()}
