@@ -4,7 +4,10 @@ Each yields one record per job as jobs finish, in any order. The process pool us
 start method (a fresh interpreter per worker, so no MuJoCo/EGL state is inherited) and sets
 ``MUJOCO_GL=egl`` in each worker before anything imports robosuite; every worker keeps its own
 simulators and policies cached across jobs. A worker that dies (segfault, out of memory) turns
-its in-flight jobs into ``crashed`` records; the pool is rebuilt for the rest.
+its in-flight jobs into ``crashed`` records; the pool is rebuilt for the rest. Workers die with
+their parent: killing ``spr eval`` (even with ``kill -9``) stops them, so no orphan keeps running
+queued episodes into ``--out`` (Linux: ``PR_SET_PDEATHSIG``; elsewhere a thread that watches the
+parent). The multiprocessing resource tracker exits once the parent and the workers are gone.
 
 Ray (``--backend ray``) needs the ``ray`` extra: ``pip install -e ".[ray]"`` from a clone. It runs
 ``run_job`` as remote tasks (``ray.init(address=...)`` to join a cluster; local otherwise).
@@ -12,7 +15,12 @@ Ray (``--backend ray``) needs the ``ray`` extra: ``pip install -e ".[ray]"`` fro
 
 from __future__ import annotations
 
+import ctypes
 import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -28,7 +36,36 @@ BACKENDS: Final = ("serial", "process", "ray")
 _NEEDS_RAY: Final = f"the ray backend needs ray: {install_hint('ray')}  (or pip install 'ray>=2.9')"
 
 
-def _worker_init() -> None:
+_PR_SET_PDEATHSIG: Final = 1  # linux/prctl.h
+
+
+def die_with_parent(parent: int) -> None:
+    """Make this process exit when process ``parent`` (the one that started it) dies.
+
+    On Linux the kernel sends ``SIGKILL`` when the parent dies (``prctl(PR_SET_PDEATHSIG)``: call it
+    in a process started from the parent's main thread); elsewhere a daemon thread polls the parent.
+    """
+    armed = False
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            armed = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+    if not armed:
+
+        def watch() -> None:
+            while os.getppid() == parent:
+                time.sleep(0.5)
+            os._exit(1)
+
+        threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _worker_init(parent: int) -> None:
+    die_with_parent(parent)
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -49,7 +86,9 @@ def _process(
 ) -> Iterator[dict[str, Any]]:
     pending = list(jobs)
     while pending:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_worker_init) as pool:
+        with ProcessPoolExecutor(
+            workers, mp_context=get_context("spawn"), initializer=_worker_init, initargs=(os.getpid(),)
+        ) as pool:
             futures: dict[Future[dict[str, Any]], EpisodeJob] = {}
             broken = False
             while (pending or futures) and not broken:

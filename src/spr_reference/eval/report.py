@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from progress_monitor.atomic import atomic_path, atomic_write
 from spr_reference.eval.stats import rewind_stats, success_curve, success_table, suite_drops
 
 __all__ = ["write_report"]
@@ -99,20 +101,30 @@ def _plot(records: Sequence[dict[str, Any]], path: Path) -> list[int]:
     fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), frameon=False)
     fig.suptitle("Success vs maximum episode length, per suite")
     fig.tight_layout(rect=(0, 0.16 / rows, 1, 1))
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png")
+    finally:
+        plt.close(fig)
     return limits
 
 
 def write_report(
-    records: Sequence[dict[str, Any]], out: str | Path, *, command: str | None = None
+    records: Sequence[dict[str, Any]],
+    out: str | Path,
+    *,
+    command: str | None = None,
+    not_run: Sequence[str] = (),
 ) -> dict[str, Path]:
     """Write ``results.md``, ``results.csv``, ``results.json`` and ``success_vs_length.png`` into ``out``.
+
+    Each file is written atomically: a kill leaves the previous report or the new one.
 
     Args:
         records: episode records (``episodes.jsonl``), crashed ones included.
         out: the output folder.
         command: the command line, stored in the JSON and the Markdown.
+        not_run: cells left out of the run (listed under "Not run" in the Markdown).
 
     Returns:
         The paths written, by kind.
@@ -137,11 +149,14 @@ def write_report(
             f"- `{r['job_id']}`: {r.get('error')}" for r in crashed
         )
         text += "\n"
-    paths["markdown"].write_text(text, encoding="utf-8")
-    with open(paths["csv"], "w", newline="", encoding="utf-8") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["task"])
-        writer.writeheader()
-        writer.writerows(rows)
+    if not_run:
+        text += "\n## Not run\n\n" + "\n".join(f"- {line}" for line in not_run) + "\n"
+    atomic_write(paths["markdown"], text)
+    table = io.StringIO(newline="")
+    writer = csv.DictWriter(table, fieldnames=list(rows[0]) if rows else ["task"])
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write(paths["csv"], table.getvalue())
     limits = _plot(records, paths["plot"]) if any(r.get("status") == "ok" for r in records) else []
     summary = {
         "command": command,
@@ -155,5 +170,5 @@ def write_report(
         },
         "crashed": [{"job_id": r["job_id"], "error": r.get("error")} for r in crashed],
     }
-    paths["json"].write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    atomic_write(paths["json"], json.dumps(summary, indent=2))
     return paths

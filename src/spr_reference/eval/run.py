@@ -13,15 +13,16 @@ import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 from progress_monitor import MonitorConfig
+from progress_monitor.atomic import remove_stale_temps
 from spr_reference.eval.backends import run_jobs
 from spr_reference.eval.episode import EpisodeJob, episode_seed
 from spr_reference.eval.policies import PolicyUnavailableError, resolve_policy
 from spr_reference.eval.suites import SuiteNotApplicable, expand_tasks, suite_setup, validate_suite
 
-__all__ = ["EvalConfig", "evaluate", "load_records", "plan_jobs"]
+__all__ = ["EvalConfig", "evaluate", "load_records", "plan_jobs", "record_problem"]
 
 _log = logging.getLogger("spr.eval")
 
@@ -77,16 +78,60 @@ class EvalConfig:
     skipped: list[str] = field(default_factory=list)
 
 
+_RECORD_FIELDS: Final = {
+    "job_id": str,
+    "task": str,
+    "suite": str,
+    "policy": str,
+    "episode": int,
+    "status": str,
+}
+_OK_FIELDS: Final = {"success": bool, "steps": int, "max_steps": int, "rewinds": int}
+
+
+def record_problem(record: Any) -> str | None:
+    """Why ``record`` is not a full episode record (the report reads these fields), else ``None``.
+
+    Example:
+        >>> record_problem({"job_id": "x"})
+        "missing or mistyped field 'task'"
+    """
+    if not isinstance(record, dict):
+        return f"not a JSON object: {type(record).__name__}"
+    ok = record.get("status") == "ok"
+    for name, kind in (*_RECORD_FIELDS.items(), *(_OK_FIELDS.items() if ok else ())):
+        value = record.get(name)
+        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+            return f"missing or mistyped field {name!r}"
+    step = record.get("success_step")
+    if ok and record["success"] and (not isinstance(step, int) or isinstance(step, bool)):
+        return "missing or mistyped field 'success_step'"
+    return None
+
+
 def load_records(out: str | Path) -> list[dict[str, Any]]:
-    """The newest record of each job in ``<out>/episodes.jsonl`` (a torn last line is ignored)."""
+    """The newest record of each job in ``<out>/episodes.jsonl``.
+
+    A line that is not a full record (a torn write, a hand edit) is skipped with a warning naming
+    it; its job counts as not run, so a resumed evaluation runs it again.
+    """
     path = Path(out) / "episodes.jsonl"
     records: dict[str, dict[str, Any]] = {}
-    if path.is_file():
-        for line in path.read_text(encoding="utf-8").splitlines():
+    if not path.is_file():
+        return []
+    with open(path, "rb") as fh:
+        for number, raw in enumerate(fh, 1):
+            if not raw.strip():
+                continue
             try:
-                record = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # an interrupted write
+                record = json.loads(raw.decode("utf-8"))
+            except (ValueError, RecursionError) as err:  # bad UTF-8, bad JSON, too deep or long
+                problem: str | None = f"not valid JSON ({type(err).__name__})"
+            else:
+                problem = record_problem(record)
+            if problem is not None:
+                _log.warning("%s:%d: skipped: %s", path, number, problem)
+                continue
             records[record["job_id"]] = record
     return list(records.values())
 
@@ -186,9 +231,12 @@ def evaluate(config: EvalConfig, *, command: str | None = None, report_only: boo
     out = Path(config.out)
     jobs = plan_jobs(config)  # bad tasks, suites or policies stop here, before the folder exists
     out.mkdir(parents=True, exist_ok=True)
+    wanted = {j.job_id for j in jobs}
     if report_only:
-        wanted = {j.job_id for j in jobs}
-        return write_report([r for r in load_records(out) if r["job_id"] in wanted], out, command=command)
+        records = [r for r in load_records(out) if r["job_id"] in wanted]
+        return write_report(records, out, command=command, not_run=config.skipped)
+    for stale in (*remove_stale_temps(out), *remove_stale_temps(out / "logs")):
+        _log.info("removed %s (left by an interrupted run)", stale)
     done = {r["job_id"] for r in load_records(out) if r.get("status") == "ok" or not config.retry_crashed}
     todo = [j for j in jobs if j.job_id not in done]
     _log.info(
@@ -214,10 +262,5 @@ def evaluate(config: EvalConfig, *, command: str | None = None, report_only: boo
             bar.update(1)
             bar.set_postfix(success=wins, crashed=crashed)
     bar.close()
-    wanted = {j.job_id for j in jobs}
     records = [r for r in load_records(out) if r["job_id"] in wanted]
-    paths = write_report(records, out, command=command)
-    if config.skipped:
-        with open(paths["markdown"], "a", encoding="utf-8") as f:
-            f.write("\n## Not run\n\n" + "\n".join(f"- {line}" for line in config.skipped) + "\n")
-    return paths
+    return write_report(records, out, command=command, not_run=config.skipped)
