@@ -41,6 +41,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
 
+from progress_monitor.atomic import atomic_path, atomic_write
+
 __all__ = ["CHECKPOINT_DEMO", "EXPERT_DEMO", "DemoSetup", "add_demo_parser", "format_report", "run_demo"]
 
 _log = logging.getLogger("spr.demo")
@@ -151,7 +153,8 @@ def _save_pngs(result: Any, capture: Any, out: Path) -> list[Path]:
             frames, key=lambda f: (abs(f[1].step - step - (4 if name != "end" else 0)), f[1].step)
         )
         path = out / f"frame_{name}.png"
-        imageio.imwrite(path, annotate_frame(image, info))
+        with atomic_path(path) as tmp:
+            imageio.imwrite(tmp, annotate_frame(image, info), format="PNG")
         paths.append(path)
     return paths
 
@@ -281,7 +284,7 @@ def run_demo(
         report["without_monitor"] = _summary(run_episode(env, agent, None, hooks=hooks, **kwargs))
     env.close()
     report["total_time_s"] = round(time.perf_counter() - start, 1)
-    (out / "report.json").write_text(json.dumps(report, indent=2), encoding="utf-8")
+    atomic_write(out / "report.json", json.dumps(report, indent=2))
     return report
 
 

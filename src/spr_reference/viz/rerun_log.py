@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from progress_monitor._extras import install_hint
+from progress_monitor.atomic import atomic_path
 from spr_reference.viz.timeline import REWIND, FrameCapture, episode_events, query_at, query_info
 
 __all__ = ["save_rerun"]
@@ -71,6 +72,12 @@ def save_rerun(
     rr = _rerun()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:  # a kill mid-episode leaves no torn .rrd under the final name
+        _record(rr, result, capture, tmp, app_id, title)
+    return path
+
+
+def _record(rr: Any, result: Any, capture: FrameCapture, path: Path, app_id: str, title: str | None) -> None:
     rec = rr.RecordingStream(app_id)
     rec.save(str(path))
     size = next(iter(capture.frames.values())).shape[1] if capture.frames else 256
@@ -122,4 +129,3 @@ def save_rerun(
         rec.log("monitor/events", rr.TextLog(event.text, level=level))
     rec.flush()
     rec.disconnect()
-    return path

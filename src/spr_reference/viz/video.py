@@ -8,8 +8,6 @@ permissions of any new file (``0o666`` less the umask), not the private ones of 
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from progress_monitor._extras import install_hint
+from progress_monitor.atomic import atomic_path
 from spr_reference.viz.annotate import annotate_frame
 from spr_reference.viz.timeline import FrameCapture, episode_frames
 
@@ -54,28 +53,13 @@ def save_video(
             raise ImportError(f"MP4 needs imageio-ffmpeg: {install_hint('viz')}  (or write a .gif)") from None
     path.parent.mkdir(parents=True, exist_ok=True)
     # Written next to the target and renamed, so a crash never leaves a half-written video.
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; a video is meant to be shared
-    try:
+    with atomic_path(path, keep_suffix=True) as tmp:  # imageio picks the format from the suffix
         if path.suffix == ".gif":
             imageio.mimsave(tmp, frames, duration=1000.0 / fps, loop=0)
         else:
             # H.264 in yuv420p needs even sides; pad to a multiple of 16 (ffmpeg's macro block).
             imageio.mimsave(tmp, [_pad16(f) for f in frames], fps=fps, macro_block_size=1)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path
-
-
-def _umask() -> int:
-    """The process's file-creation mask (read by setting it and putting it back)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 def _pad16(frame: NDArray[np.uint8]) -> NDArray[np.uint8]:
