@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import random
 import re
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -13,6 +14,7 @@ import pytest
 
 h5py = pytest.importorskip("h5py")
 
+from spr_reference.sim.hdf5_checks import memory_bound  # noqa: E402
 from spr_reference.sim.recording import DemoFileError, read_demos  # noqa: E402
 
 from ._files import write_demo_file  # noqa: E402
@@ -181,3 +183,15 @@ def test_item9_random_corruptions_give_a_demo_file_error_or_a_valid_file(demos: 
     assert outcomes["refused"] > 0 and sum(outcomes.values()) == 60
     assert all(w in ("", "/") or w.startswith("/data") for w, _ in messages), messages
     assert all(m.startswith(f"{demos}: ") for _, m in messages), messages
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_AS bound on Linux only")
+def test_item9_attribute_reads_run_under_a_memory_bound() -> None:
+    # A corrupt variable-length string reference made HDF5 allocate 4 GiB before failing.
+    import resource
+
+    before = resource.getrlimit(resource.RLIMIT_AS)
+    with pytest.raises(MemoryError), memory_bound(64 << 20):
+        bytearray(1 << 30)
+    assert resource.getrlimit(resource.RLIMIT_AS) == before
+    assert len(bytearray(1 << 28)) == 1 << 28  # and nothing is bounded afterwards

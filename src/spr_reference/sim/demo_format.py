@@ -279,7 +279,7 @@ def _read_file(reader: HDF5Reader, path: str | os.PathLike[str], handle: Any) ->
     data = reader.member(handle, "data", "group")
     attrs = data.attrs
     with reader.at("/data"):
-        fmt = attrs.get("format")
+        fmt = reader.attr(attrs, "format", str, "/data", default=None)
         reader.check(fmt == FORMAT, f"format must be {FORMAT!r}, actual value: {fmt!r:.60}")
         version = reader.attr(attrs, "format_version", int, "/data", default=-1)
         reader.check(

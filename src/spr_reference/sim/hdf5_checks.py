@@ -7,7 +7,9 @@ file size: a truncated or patched file is refused unread); then every dataset's 
 checked against what the layout allows *before* it is read (a corrupt dimension never makes
 h5py fill gigabytes), attributes are read with their types checked (``success="no"`` is an
 error, not ``True``), and every exception h5py raises becomes a ``DemoFileError`` at the path
-being read.
+being read. Attribute values are read under a memory bound (Linux: ``RLIMIT_AS`` raised by
+:data:`ATTRIBUTE_MEMORY` over what the process maps, for the read only): a corrupt
+variable-length string reference made HDF5 allocate 4 GiB before it failed.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from typing import Any, Final, NoReturn
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["H5_READ_ERRORS", "HDF5Reader", "check_superblock"]
+__all__ = ["H5_READ_ERRORS", "HDF5Reader", "check_superblock", "memory_bound"]
 
 _SIGNATURE: Final = b"\x89HDF\r\n\x1a\n"
 H5_READ_ERRORS: Final = (
@@ -42,6 +44,36 @@ MAX_DIM: Final = 1_000_000
 """Largest dimension of a dataset (steps, state width, image side) accepted."""
 MAX_BYTES: Final = 4 << 30
 """Largest dataset read (4 GiB); a corrupt shape claiming more is refused before any read."""
+ATTRIBUTE_MEMORY: Final = 256 << 20
+"""Memory an attribute read may allocate (256 MiB; ours are a few KiB)."""
+
+
+@contextmanager
+def memory_bound(extra: int) -> Iterator[None]:
+    """Let this process map at most ``extra`` more bytes inside the block (Linux; elsewhere a no-op).
+
+    An allocation past the bound fails (the library reports an error) instead of taking memory.
+    """
+    try:
+        import resource
+
+        with open("/proc/self/statm", encoding="ascii") as fh:
+            mapped = int(fh.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    except (ImportError, OSError, ValueError, AttributeError):
+        yield
+        return
+    limit = mapped + extra
+    unlimited = resource.RLIM_INFINITY
+    if (soft != unlimited and soft <= limit) or (hard != unlimited and hard < limit):
+        yield  # already bounded at least as tightly
+        return
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
 
 Fail = Callable[[str, str], NoReturn]
 
@@ -158,7 +190,8 @@ class HDF5Reader:
         if key not in attrs:
             self.check(default is not ..., f"missing attribute {key!r}", where)
             return default
-        value = attrs[key]
+        with memory_bound(ATTRIBUTE_MEMORY):
+            value = attrs[key]
         shown = value.item() if isinstance(value, np.generic) else value  # 3, not np.int64(3)
         if kind is bool:
             ok = isinstance(value, (bool, np.bool_)) or (_is_int(value) and int(value) in (0, 1))
