@@ -15,12 +15,14 @@ Usage::
                               [--checkpoints 100] [--seed 0] [--json OUT]
 
 Prints one row per target: inputs tried, how they ended, and failures (a failure is an exception
-of the wrong type, a hang, a wrong result, or a mismatch after a state round trip). Exits 1 if any.
+of the wrong type, a hang, a wrong result, a mismatch after a state round trip, or a file worker
+whose peak memory passed 1 GiB). Exits 1 if any.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import io
 import json
 import math
@@ -112,6 +114,14 @@ def random_text(rng: random.Random) -> str:
     return "".join(chr(rng.randrange(0x20000)) for _ in range(rng.randint(0, 40)))
 
 
+def _timed(text: str) -> float:
+    start = time.perf_counter()
+    with contextlib.suppress(PlanParseError):
+        parse(text)
+    parse(text, strict=False)
+    return time.perf_counter() - start
+
+
 def fuzz_parser(n: int, rng: random.Random) -> dict[str, Any]:
     outcome: Counter[str] = Counter()
     failures: list[str] = []
@@ -133,8 +143,10 @@ def fuzz_parser(n: int, rng: random.Random) -> dict[str, Any]:
         except Exception as err:
             failures.append(f"lenient raised {type(err).__name__}: {err}: {text!r:.80}")
             continue
-        if (took := time.perf_counter() - start) > slowest:
-            slowest, slowest_text = took, text
+        if time.perf_counter() - start > slowest:  # a candidate: re-timed, best of 3 (load is noise)
+            took = min(_timed(text) for _ in range(3))
+            if took > slowest:
+                slowest, slowest_text = took, text
         if strict is not None:
             outcome["read"] += 1
             if lenient != strict or lenient.problems:
@@ -311,7 +323,11 @@ def main(argv: list[str] | None = None) -> int:
     for name, result in results.items():
         print(_row(name, result))
     parser = results["parser"]
-    print(f"\nslowest parse (strict + lenient): {parser['slowest_call_ms']:.1f} ms, {parser['slowest_text']}")
+    slowest = f"{parser['slowest_call_ms']:.2f} ms (best of 3), {parser['slowest_text']}"
+    print(f"\nslowest answer to parse (strict + lenient): {slowest}")
+    for name in ("demo files", "checkpoints"):
+        if name in results:
+            print(f"peak memory of the {name} worker: {results[name]['peak_worker_rss_mib']:.0f} MiB")
     for name, result in results.items():
         for failure in result["failures"][:5]:
             print(f"FAILED {name}: {failure}")

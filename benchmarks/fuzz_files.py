@@ -3,8 +3,8 @@
 Each file is read in a worker process (``spawn``) under a time limit, so a hang is counted (the
 worker is killed and replaced) instead of stopping the run; the worker's peak memory is reported
 (a crafted checkpoint must not allocate gigabytes). A demo file must read, or raise
-``DemoFileError`` naming the file (and the HDF5 path, when inside it); a checkpoint must load with finite weights, or
-raise ``CheckpointError``.
+``DemoFileError`` naming the file (and the HDF5 path, when inside it); a checkpoint must load
+with finite weights, or raise ``CheckpointError``.
 """
 
 from __future__ import annotations
@@ -22,20 +22,29 @@ from typing import Any
 
 LIMIT_S = 120.0
 """A read taking longer than this counts as a hang."""
+LIMIT_MIB = 1024.0
+"""A worker whose peak memory passes this (1 GiB) counts as a failure: some file made it allocate."""
 
 
-def read_demo_file(path: str) -> str:
-    """How reading ``path`` ended: ``read``, ``refused`` or ``FAIL ...``."""
+def _peak_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def read_demo_file(path: str) -> tuple[str, float]:
+    """How reading ``path`` ended (``read``, ``refused`` or ``FAIL ...``), and this worker's peak
+    memory in MiB."""
     from spr_reference.sim.recording import DemoFileError, read_demos
 
     try:
         read_demos(path)
     except DemoFileError as err:
         named = str(err).startswith(f"{path}: ") and (err.where == "" or err.where.startswith("/"))
-        return "refused" if named else f"FAIL the error names no file or HDF5 path: {err}"
+        outcome = "refused" if named else f"FAIL the error names no file or HDF5 path: {err}"
     except Exception as err:
-        return f"FAIL {type(err).__name__}: {err}"
-    return "read"
+        outcome = f"FAIL {type(err).__name__}: {err}"
+    else:
+        outcome = "read"
+    return outcome, _peak_mib()
 
 
 def load_checkpoint_file(path: str) -> tuple[str, float]:
@@ -54,7 +63,7 @@ def load_checkpoint_file(path: str) -> tuple[str, float]:
     else:
         finite = all(bool(torch.isfinite(p).all()) for p in ckpt.net.parameters())
         outcome = "loaded" if finite else "FAIL loaded non-finite weights"
-    return outcome, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return outcome, _peak_mib()
 
 
 class _Runner:
@@ -136,6 +145,7 @@ def fuzz_demo_files(n: int, rng: random.Random, runner: _Runner, tmp: Path) -> d
     raw = good.read_bytes()
     outcome: Counter[str] = Counter()
     failures: list[str] = []
+    peak = 0.0
     for i in range(n):
         path = tmp / f"demo{i}.hdf5"
         kind = rng.random()
@@ -150,12 +160,15 @@ def fuzz_demo_files(n: int, rng: random.Random, runner: _Runner, tmp: Path) -> d
             shutil.copy(good, path)
             _edit_demo(path, rng)
         result = runner.run(read_demo_file, str(path))
-        label = "HANG" if result is None else result
+        label = "HANG" if result is None else result[0]
+        peak = max(peak, 0.0 if result is None else result[1])
         outcome[label.split(" ", 1)[0] if label.startswith("FAIL") else label] += 1
         if label in ("HANG",) or label.startswith("FAIL"):
             failures.append(f"demo file {i}: {label}")
         path.unlink()
-    return {"tried": n, "outcomes": dict(outcome), "failures": failures}
+    if peak > LIMIT_MIB:
+        failures.append(f"the worker's peak memory reached {peak:.0f} MiB (limit {LIMIT_MIB:.0f})")
+    return {"tried": n, "outcomes": dict(outcome), "failures": failures, "peak_worker_rss_mib": peak}
 
 
 def _rewrite_header(raw: bytes, change: Any) -> bytes:
@@ -244,6 +257,8 @@ def fuzz_checkpoints(n: int, rng: random.Random, runner: _Runner, tmp: Path) -> 
         if label == "HANG" or label.startswith("FAIL"):
             failures.append(f"checkpoint {i} ({base_name}, kind {kind}): {label}")
         path.unlink()
+    if peak > LIMIT_MIB:
+        failures.append(f"the worker's peak memory reached {peak:.0f} MiB (limit {LIMIT_MIB:.0f})")
     return {"tried": n, "outcomes": dict(outcome), "failures": failures, "peak_worker_rss_mib": peak}
 
 
@@ -252,15 +267,17 @@ def fuzz(demos: int, checkpoints: int, seed: int) -> dict[str, Any]:
     import importlib.util
 
     results: dict[str, Any] = {}
-    runner = _Runner()
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            if demos and importlib.util.find_spec("h5py") is not None:
-                results["demo files"] = fuzz_demo_files(demos, random.Random(seed), runner, Path(tmp))
-            if checkpoints and importlib.util.find_spec("torch") is not None:
-                results["checkpoints"] = fuzz_checkpoints(
-                    checkpoints, random.Random(seed + 1), runner, Path(tmp)
-                )
-    finally:
-        runner.close()
+    targets = [
+        ("demo files", demos, "h5py", fuzz_demo_files),
+        ("checkpoints", checkpoints, "torch", fuzz_checkpoints),
+    ]
+    with tempfile.TemporaryDirectory() as tmp:
+        for offset, (name, n, needs, run) in enumerate(targets):
+            if not n or importlib.util.find_spec(needs) is None:
+                continue
+            runner = _Runner()  # a fresh worker per target: its peak memory is the target's own
+            try:
+                results[name] = run(n, random.Random(seed + offset), runner, Path(tmp))
+            finally:
+                runner.close()
     return results
