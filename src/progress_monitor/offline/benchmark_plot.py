@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from progress_monitor._extras import install_hint
+from progress_monitor.atomic import atomic_path
 from progress_monitor.offline.benchmark import DetectionBenchmark, DetectionRow
 
 __all__ = ["plot_benchmark"]
@@ -68,8 +68,9 @@ def plot_benchmark(bench: DetectionBenchmark, path: str | Path) -> Path:
              title="detection time")  # fmt: skip
     fig.subplots_adjust(left=0.06, right=0.98, top=0.94, bottom=0.24, wspace=0.55)
     out = Path(path)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    fig.savefig(tmp, dpi=130, format="png")
-    plt.close(fig)
-    os.replace(tmp, out)  # never a half-written figure
+    try:
+        with atomic_path(out) as tmp:  # never a half-written figure
+            fig.savefig(tmp, dpi=130, format="png")
+    finally:
+        plt.close(fig)
     return out

@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from progress_monitor import format_plan
+from progress_monitor.atomic import remove_stale_temps, temp_path
 from spr_reference.curation.episode import Episode
 from spr_reference.curation.errors import CurationError
 from spr_reference.curation.pipeline import CuratedEpisode, CurationPipeline, CurationRecord
@@ -251,6 +252,8 @@ def write_sprvla(
     extra.update(text_actions=text_actions, vocab=None if vocab is None else len(vocab))
     settings = json.loads(json.dumps({**settings, **extra}))
     manifest = _manifest(out, settings)
+    for stale in remove_stale_temps(out, recursive=True):
+        _log.info("removed %s (left by an interrupted run)", stale)
     codecs = {
         suite: ActionCodec(entry["action"], vocab, vocab_size) if text_actions else None
         for suite, entry in stats.items()
@@ -290,7 +293,7 @@ def write_sprvla(
                 if suite not in writers:
                     final = out / suite / "train" / f"{name}.parquet"
                     final.parent.mkdir(parents=True, exist_ok=True)
-                    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
+                    tmp = temp_path(final)  # the shared naming: a rerun removes it if a kill left it
                     writers[suite] = (pq.ParquetWriter(tmp, _schema(wrist)), tmp, final)
                 writers[suite][0].write_table(pa.Table.from_pylist(rows, schema=_schema(wrist)))
                 count += len(rows)
