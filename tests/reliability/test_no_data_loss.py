@@ -152,3 +152,14 @@ def test_item14_curate_never_opens_a_task_file_named_inside_the_demo_file(
     with caplog.at_level(logging.INFO):
         curate(str(demos), str(tmp_path / "out"))
     assert str(crafted) not in opened
+
+
+def test_item3_overwrite_accepts_our_sprvla_layout_too(tmp_path: Path) -> None:
+    from spr_reference.curation.cli import clear_records_folder
+    from spr_reference.curation.sprvla import FORMAT, FORMAT_VERSION
+
+    out = tmp_path / "sprvla"
+    (out / "libero_object" / "train").mkdir(parents=True)
+    (out / "manifest.json").write_text(json.dumps({"format": FORMAT, "version": FORMAT_VERSION}))
+    clear_records_folder(out, keep=[tmp_path / "demos.hdf5"])
+    assert not out.exists()
