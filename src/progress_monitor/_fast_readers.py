@@ -55,7 +55,7 @@ def json_points(text: str, start: int) -> tuple[tuple[Point, ...], int] | None:
     """
     try:
         value, end = _JSON.raw_decode(text, start)
-    except ValueError:
+    except (ValueError, RecursionError):  # or brackets nested deeper than the C scanner goes
         return None
     if type(value) is not list or set(map(type, value)) - {list} or set(map(len, value)) - {2}:
         return None
@@ -75,7 +75,7 @@ def json_rows(text: str, start: int) -> tuple[tuple[tuple[float, ...], ...], int
     """
     try:
         value, end = _JSON_FLOATS.raw_decode(text, start)
-    except ValueError:  # not JSON, or a number JSON cannot read (JSONDecodeError is a ValueError)
+    except (ValueError, RecursionError):  # not JSON, a number JSON cannot read, or nested too deep
         return None
     if type(value) is not list:
         return None

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from progress_monitor import MonitorConfig, Plan, ProgressMonitor, parse_plan
+from progress_monitor import MonitorConfig, Plan, PlanParseError, ProgressMonitor, parse_plan
 from progress_monitor.cli import main
 from progress_monitor.offline import RolloutLogWriter
 from strategies import WHITESPACE, action_chunks, answer_texts, plans
@@ -45,6 +45,22 @@ def test_item1_the_reported_answer_no_longer_crashes_step_replay_and_calibrate(t
     out, err = io.StringIO(), io.StringIO()
     assert main(["replay", str(log), "--quiet"], stdout=out, stderr=err) == 0, err.getvalue()
     assert main(["calibrate", str(log), "--alpha", "0.5", "--quiet"], stdout=out, stderr=err) in (0, 3)
+
+
+@pytest.mark.parametrize(
+    "phrase",
+    [
+        ACT,
+        "The trajectory of the end effector is ",
+        "The positions of subtask goals are ",
+        "The subtask goals are: x at ",
+    ],
+)
+def test_item1_brackets_nested_deeper_than_the_json_scanner_goes(phrase: str) -> None:
+    text = phrase + "[" * 60_000  # the fast paths' json scanner raises RecursionError on these
+    assert parse_plan(text, strict=False).problems
+    with pytest.raises(PlanParseError):
+        parse_plan(text)
 
 
 @settings(max_examples=300, deadline=None)

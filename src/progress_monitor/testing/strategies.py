@@ -74,7 +74,7 @@ FRAGMENTS = (
     "[[", "]]", "The trajectory of the end effector in the first image is ",
     "The trajectory of the end effector is ", "the action that the robot should take is ",
     "[[0.1, -0.2, 1e-5]]", "nan", "inf", "1e999", "'ä'", '"x"', "ÄĢ", "'", " ", "\n", "\t",
-    "[[1,\x1c2]]", "[\x1f1\u2028,\x852]", *WHITESPACE,
+    "[[1,\x1c2]]", "[\x1f1\u2028,\x852]", "[" * 1500, *WHITESPACE,
 )  # fmt: skip
 
 
