@@ -49,6 +49,7 @@ FRAGMENTS = [
     "[[1, 2], [3, 4]]", "[256, 0]", "[[", "]]", "The trajectory of the end effector in the first image is ",
     "The trajectory of the end effector is ", "the action that the robot should take is ",
     "[[0.1, -0.2, 1e-5]]", "nan", "inf", "1e999", "'ä'", '"x"', "ÄĢ", "'", "[[1,\x1c2]]", "\x00", "\ud800",
+    "[" * 1500,
     *WHITESPACE,
 ]  # fmt: skip
 WORDS = [
