@@ -56,9 +56,10 @@ def test_shipped_checkpoints_decode_the_same_answers(task: str, variant: str) ->
     instructions = INSTRUCTIONS[task]
     for i, image in enumerate(_observations(size, 4)):
         pixels = resize_uint8(torch.from_numpy(image)[None], size)
+        wrist = pixels.flip(1) if ckpt.config.wrist else None  # any image: both decoders see the same
         instr = torch.tensor([ckpt.tokenizer.text_ids(instructions[i % len(instructions)])])
-        fast = decode_answer(net, grammar, pixels, instr)
-        assert fast == reference_decode_answer(net, grammar, pixels, instr)
+        fast = decode_answer(net, grammar, pixels, instr, wrist)
+        assert fast == reference_decode_answer(net, grammar, pixels, instr, wrist)
         assert (fast.count_probability is None) == (not ckpt.config.answer.count)
 
 
@@ -66,10 +67,11 @@ def test_every_instruction_of_the_libero_model_decodes_the_same() -> None:
     ckpt = load_checkpoint(pretrained_path("libero_object"))
     grammar = Grammar(ckpt.tokenizer, ckpt.config.answer)
     image = torch.from_numpy(_observations(128, 1)[0])[None]
+    wrist = image.flip(1) if ckpt.config.wrist else None
     for text in INSTRUCTIONS["libero_object"]:
         instr = torch.tensor([ckpt.tokenizer.text_ids(text)])
-        assert decode_answer(ckpt.net, grammar, image, instr) == reference_decode_answer(
-            ckpt.net, grammar, image, instr
+        assert decode_answer(ckpt.net, grammar, image, instr, wrist) == reference_decode_answer(
+            ckpt.net, grammar, image, instr, wrist
         )
 
 
