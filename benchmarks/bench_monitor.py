@@ -17,7 +17,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 
-from progress_monitor import Plan, Point, ProgressMonitor, Subtask
+from progress_monitor import MonitorConfig, Plan, Point, ProgressMonitor, Subtask
 
 
 def realistic_plans(n: int) -> list[Plan]:
@@ -53,7 +53,7 @@ def bare_baseline(plans: list[Plan]) -> None:
 
 
 def monitored(plans: list[Plan]) -> None:
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     monitor.reset("put the bowl on the plate")
     step = monitor.step
     for plan in plans:

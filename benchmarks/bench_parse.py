@@ -32,9 +32,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from progress_monitor.formatter import format_plan
-from progress_monitor.parser import parse_plan
-from progress_monitor.plan import Plan, Point, Subtask
+from progress_monitor._formatter import format_plan
+from progress_monitor._parser import parse_plan
+from progress_monitor._plan import Plan, Point, Subtask
 
 _NAIVE_COUNT = re.compile(r"The number of subtasks is (\d+)")
 _NAIVE_GOALS = re.compile(r"The subtask goals are: ([^.]*)\.")

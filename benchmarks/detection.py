@@ -33,9 +33,10 @@ from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
-from progress_monitor import ConfigError, MonitorConfig, iter_episodes
+from progress_monitor import ConfigError, iter_episodes
+from progress_monitor.cli import config_argument
 from progress_monitor.offline import CalibrationGrid, LogFormatError
-from progress_monitor.offline.benchmark import (
+from progress_monitor.offline._benchmark import (
     DETECTORS,
     TOGETHER,
     parse_states,
@@ -86,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; 0 done, 1 no usable episode, 2 bad arguments."""
     args = _parser().parse_args(argv)
     try:
-        base = MonitorConfig.from_file(args.base)
+        base = config_argument(args.base)
         grid = CalibrationGrid.parse(args.grid)
     except ConfigError as err:
         print(f"detection: error: {err}", file=sys.stderr)

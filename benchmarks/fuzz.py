@@ -36,9 +36,9 @@ from typing import Any
 
 from progress_monitor import MonitorConfig, Plan, PlanParseError, Point, ProgressMonitor, Subtask, format_plan
 from progress_monitor import parse_plan as parse
+from progress_monitor._plan import description_problem
 from progress_monitor.cli import main as cli
 from progress_monitor.offline import RolloutLogWriter, iter_episodes, replay
-from progress_monitor.plan import description_problem
 
 WHITESPACE = [c for c in map(chr, range(sys.maxunicode + 1)) if c.isspace()]
 FRAGMENTS = [

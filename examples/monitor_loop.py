@@ -11,7 +11,15 @@ Run it:  python examples/monitor_loop.py
 
 from __future__ import annotations
 
-from progress_monitor import REWIND_INSTRUCTION, Plan, Point, ProgressMonitor, Subtask, format_plan
+from progress_monitor import (
+    REWIND_INSTRUCTION,
+    MonitorConfig,
+    Plan,
+    Point,
+    ProgressMonitor,
+    Subtask,
+    format_plan,
+)
 
 TASK = "pick up the black bowl and place it on the plate"
 START = Point(128, 40)
@@ -56,7 +64,7 @@ class ToyPolicy:
 
 def main() -> None:
     policy = ToyPolicy()
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     monitor.reset(TASK)
     instruction = TASK
     for query in range(80):

@@ -25,8 +25,7 @@ from pathlib import Path
 
 from progress_monitor import MonitorConfig, calibrate, iter_episodes
 from progress_monitor.cli import main as cli
-from progress_monitor.offline import MetricsAccumulator, markdown_table, replay
-from progress_monitor.offline.synthetic import write_synthetic_log
+from progress_monitor.offline import MetricsAccumulator, markdown_table, replay, write_synthetic_log
 
 
 def write_spr_logs(folder: Path) -> None:

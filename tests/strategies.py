@@ -1,7 +1,7 @@
 """The shared hypothesis strategies live in the public :mod:`progress_monitor.testing`; this shim
 keeps ``from strategies import ...`` working in our tests."""
 
-from progress_monitor.testing.strategies import (
+from progress_monitor.testing._strategies import (
     FRAGMENTS,
     WHITESPACE,
     action_chunks,

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from progress_monitor.actions import BIN_CENTERS, N_BINS, ActionDecoder
-from progress_monitor.errors import ConfigError, PlanError
-from progress_monitor.parser import parse_plan
+from progress_monitor._actions import BIN_CENTERS, N_BINS, ActionDecoder
+from progress_monitor._errors import ConfigError, PlanError
+from progress_monitor._parser import parse_plan
 
 VOCAB = 152064  # Qwen2's vocabulary size, as in MolmoAct
 Q01 = (-0.9, -0.8, -0.7, -0.1, -0.2, -0.3, -1.0)

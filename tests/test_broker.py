@@ -21,7 +21,7 @@ from progress_monitor import (
     StateError,
     format_plan,
 )
-from progress_monitor.broker import slice_tree
+from progress_monitor._broker import slice_tree
 
 TASK = "put the bowl on the plate"
 OTHER = "open the drawer"

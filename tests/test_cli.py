@@ -14,7 +14,7 @@ import pytest
 
 from progress_monitor import MonitorConfig
 from progress_monitor.cli import main
-from progress_monitor.offline.synthetic import write_synthetic_log
+from progress_monitor.offline._synthetic import write_synthetic_log
 
 
 @pytest.fixture(scope="module")

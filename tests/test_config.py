@@ -82,7 +82,6 @@ def test_from_file(tmp_path):
     cfg = MonitorConfig(stagnation={"tolerance": 3})
     path.write_text(cfg.model_dump_json())
     assert MonitorConfig.from_file(path) == cfg
-    assert MonitorConfig.from_file("preset:sprvla") == MonitorConfig.preset("sprvla")
     with pytest.raises(ConfigError, match="cannot read config file"):
         MonitorConfig.from_file(tmp_path / "missing.json")
 

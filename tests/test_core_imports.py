@@ -24,8 +24,8 @@ sys.meta_path.insert(0, Block())
 import pytest
 
 import progress_monitor
-from progress_monitor import ProgressMonitor, Plan, parse_plan, format_plan
-m = ProgressMonitor.from_preset('paper'); m.reset('task')
+from progress_monitor import MonitorConfig, ProgressMonitor, Plan, parse_plan, format_plan
+m = ProgressMonitor(MonitorConfig.preset('paper')); m.reset('task')
 d = m.step(format_plan(Plan(count=1)))
 assert d.instruction == 'task'
 loaded = sorted(n for n in sys.modules if n.split('.')[0] in {blocked!r})

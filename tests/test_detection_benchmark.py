@@ -13,8 +13,8 @@ import pytest
 
 from progress_monitor import Plan
 from progress_monitor.offline import Episode, QueryRecord, replay_episode
-from progress_monitor.offline.benchmark import parse_states, run_benchmark, select_episodes
-from progress_monitor.offline.synthetic import synthetic_episodes, write_synthetic_log
+from progress_monitor.offline._benchmark import parse_states, run_benchmark, select_episodes
+from progress_monitor.offline._synthetic import synthetic_episodes, write_synthetic_log
 
 ROOT = Path(__file__).resolve().parents[1]
 OPTIONS = dict(failures=("drop", "stuck", "stall"), flicker=0.5, confidence=True, init_states=50)

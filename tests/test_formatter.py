@@ -7,10 +7,10 @@ import re
 import pytest
 from hypothesis import given
 
-from progress_monitor.errors import PlanError
-from progress_monitor.formatter import format_plan
-from progress_monitor.parser import MAX_TEXT_LENGTH, parse_plan
-from progress_monitor.plan import Plan, Point, Subtask
+from progress_monitor._errors import PlanError
+from progress_monitor._formatter import format_plan
+from progress_monitor._parser import MAX_TEXT_LENGTH, parse_plan
+from progress_monitor._plan import Plan, Point, Subtask
 from strategies import plans
 
 ACTION_PREFIX = (

@@ -27,7 +27,7 @@ def test_a_bare_import_loads_no_pydantic_no_offline_and_no_monitor() -> None:
         "import sys, progress_monitor\n"
         "print(sorted(m for m in sys.modules if m.startswith(('pydantic', 'progress_monitor.'))))"
     )
-    assert loaded == "[]"
+    assert loaded == "['progress_monitor._lazy']"  # the export helper: importlib and nothing else
 
 
 def test_reading_answers_needs_no_pydantic() -> None:
@@ -43,6 +43,9 @@ def test_every_name_is_the_object_of_its_home_module(name: str) -> None:
     if name == "__version__":
         assert isinstance(progress_monitor.__version__, str)
         return
+    if name == "lazy_exports":  # the helper the package itself runs on, imported eagerly
+        assert progress_monitor.lazy_exports is importlib.import_module("progress_monitor._lazy").lazy_exports
+        return
     home = progress_monitor._HOMES[name]
     assert getattr(progress_monitor, name) is getattr(importlib.import_module(home), name)
 
@@ -57,12 +60,13 @@ def test_the_type_checking_imports_are_the_exports() -> None:
         for alias in node.names
     }
     assert imported == progress_monitor._HOMES
-    assert set(imported) | {"__version__"} == set(progress_monitor.__all__)
+    assert set(imported) | {"__version__", "lazy_exports"} == set(progress_monitor.__all__)
 
 
 def test_submodules_still_resolve_as_attributes_in_a_fresh_process() -> None:
     code = (
         "import progress_monitor as pm\n"
+        "import warnings; warnings.simplefilter('ignore', DeprecationWarning)\n"
         "print(pm.offline.iter_episodes.__name__, pm.parser.parse_plan is pm.parse_plan)"
     )
     assert _run(code) == "iter_episodes True"

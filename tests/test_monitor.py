@@ -35,7 +35,7 @@ def run(monitor, answers, task=TASK):
 
 
 def test_quick_start_flow():
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     decisions = run(monitor, counts_to_plans([2, 2, 3, 3, 1, 1, 1, 1]))
     assert [d.instruction == REWIND_INSTRUCTION for d in decisions] == [
         False,
@@ -59,7 +59,7 @@ def test_quick_start_flow():
 
 
 def test_answers_under_rewind_are_not_recorded_and_history_is_cleared():
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     # the rewinding answers (9, 9, 9) would fire at once if they were recorded with 3, 3
     decisions = run(monitor, counts_to_plans([2, 3, 3, 9, 9, 9, 3, 4]))
     assert decisions[2].rewind_started
@@ -67,7 +67,7 @@ def test_answers_under_rewind_are_not_recorded_and_history_is_cleared():
 
 
 def test_stagnation_fires_after_window_of_identical_plans():
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     plan = Plan(count=1, trajectory=(Point(100, 100), Point(120, 90)))
     decisions = run(monitor, [plan] * 8)
     assert [d.anomaly is not None for d in decisions] == [False] * 7 + [True]
@@ -75,7 +75,7 @@ def test_stagnation_fires_after_window_of_identical_plans():
 
 
 def test_text_answers_are_parsed_and_bad_steps_do_not_break_the_monitor():
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     good = [format_plan(Plan(count=c)) for c in (1, 2)]
     decisions = run(monitor, [good[0], "garbage \x00 text", None, good[1], good[1]])
     assert decisions[1].parse_error is not None
@@ -149,13 +149,13 @@ def sprvla_oracle(counts, task=TASK):
 @settings(max_examples=300)
 @given(st.lists(st.one_of(st.none(), st.integers(0, 8)), max_size=60))
 def test_sprvla_preset_reproduces_the_public_loop(counts):
-    monitor = ProgressMonitor.from_preset("sprvla")
+    monitor = ProgressMonitor(MonitorConfig.preset("sprvla"))
     decisions = run(monitor, counts_to_plans(counts))
     assert [d.instruction for d in decisions] == sprvla_oracle(counts)
 
 
 def test_sprvla_skips_unparseable_text():
-    monitor = ProgressMonitor.from_preset("sprvla")
+    monitor = ProgressMonitor(MonitorConfig.preset("sprvla"))
     texts = [
         format_plan(Plan(count=1)),
         "The number of subtasks is x.",
@@ -184,7 +184,7 @@ answers = st.lists(
 
 @given(answers, st.sampled_from(["paper", "sprvla"]))
 def test_same_inputs_same_decisions(plans, preset):
-    a, b = ProgressMonitor.from_preset(preset), ProgressMonitor.from_preset(preset)
+    a, b = ProgressMonitor(MonitorConfig.preset(preset)), ProgressMonitor(MonitorConfig.preset(preset))
     assert run(a, plans) == run(b, plans)
     assert run(a, plans) == run(b, plans)  # and again after reset
 
@@ -192,11 +192,11 @@ def test_same_inputs_same_decisions(plans, preset):
 @given(answers, st.integers(0, 50), st.sampled_from(["paper", "sprvla"]))
 def test_state_dict_resumes_with_identical_decisions(plans, cut, preset):
     cut = min(cut, len(plans))
-    full = run(ProgressMonitor.from_preset(preset), plans)
-    first = ProgressMonitor.from_preset(preset)
+    full = run(ProgressMonitor(MonitorConfig.preset(preset)), plans)
+    first = ProgressMonitor(MonitorConfig.preset(preset))
     run(first, plans[:cut])
     saved = json.loads(json.dumps(first.state_dict()))  # it survives JSON
-    second = ProgressMonitor.from_preset(preset)
+    second = ProgressMonitor(MonitorConfig.preset(preset))
     second.load_state_dict(saved)
     rest = [second.step(p) for p in plans[cut:]]
     assert list(second.decisions) == full
@@ -204,9 +204,9 @@ def test_state_dict_resumes_with_identical_decisions(plans, cut, preset):
 
 
 def test_load_state_dict_rejects_other_config_and_garbage():
-    saved = ProgressMonitor.from_preset("paper").state_dict()
+    saved = ProgressMonitor(MonitorConfig.preset("paper")).state_dict()
     with pytest.raises(StateError, match="different MonitorConfig"):
-        ProgressMonitor.from_preset("sprvla").load_state_dict(saved)
+        ProgressMonitor(MonitorConfig.preset("sprvla")).load_state_dict(saved)
     with pytest.raises(StateError, match="not a ProgressMonitor state"):
         ProgressMonitor().load_state_dict({"version": 99})
 

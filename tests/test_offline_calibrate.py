@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from progress_monitor import ConfigError, MonitorConfig, Plan, Point
 from progress_monitor.detectors import DETECTORS, ProgressStallConfig, StallRecorder
-from progress_monitor.detectors.stall import first_stall
+from progress_monitor.detectors._stall import first_stall
 from progress_monitor.offline import (
     CalibrationGrid,
     Episode,
@@ -25,7 +25,7 @@ from progress_monitor.offline import (
     replay_episode,
     split_of,
 )
-from progress_monitor.offline.synthetic import synthetic_episode
+from progress_monitor.offline._synthetic import synthetic_episode
 
 GRID = CalibrationGrid(
     count_windows=(3, 4, 6),

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from progress_monitor import Plan, Point, ProgressMonitor, StateError, Subtask, format_plan
+from progress_monitor import MonitorConfig, Plan, Point, ProgressMonitor, StateError, Subtask, format_plan
 from progress_monitor.offline import (
     ROLLOUT_FORMAT,
     LogFormatError,
@@ -38,7 +38,7 @@ def lines(path):
 
 def test_writer_round_trip_keeps_every_field(tmp_path):
     path = tmp_path / "log.jsonl"
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     monitor.reset(TASK)
     decision = monitor.step(PLAN)
     with RolloutLogWriter(path, meta={"seed": 3}) as log:
@@ -337,7 +337,7 @@ def test_query_every_is_checked():
 
 def test_writer_takes_the_instruction_from_the_previous_decision(tmp_path):
     path = tmp_path / "log.jsonl"
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     monitor.reset(TASK)
     with RolloutLogWriter(path) as log:
         for q, count in enumerate([1, 2, 2, 5, 5, 5, 1]):

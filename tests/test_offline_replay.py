@@ -22,7 +22,7 @@ from progress_monitor.offline import (
     replay,
     replay_episode,
 )
-from progress_monitor.offline.synthetic import synthetic_episode, synthetic_episodes
+from progress_monitor.offline._synthetic import synthetic_episode, synthetic_episodes
 
 TASK = "put the bowl on the plate"
 PAPER = MonitorConfig.preset("paper")

@@ -9,11 +9,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from progress_monitor.actions import ActionDecoder
-from progress_monitor.errors import PlanParseError
-from progress_monitor.formatter import format_plan
-from progress_monitor.parser import MAX_TEXT_LENGTH, parse_plan
-from progress_monitor.plan import MAX_DESCRIPTION_LENGTH, MAX_TRAJECTORY_POINTS, Plan, Point, Subtask
+from progress_monitor._actions import ActionDecoder
+from progress_monitor._errors import PlanParseError
+from progress_monitor._formatter import format_plan
+from progress_monitor._parser import MAX_TEXT_LENGTH, parse_plan
+from progress_monitor._plan import MAX_DESCRIPTION_LENGTH, MAX_TRAJECTORY_POINTS, Plan, Point, Subtask
 from strategies import answer_texts, plans, whitespace_runs
 
 DEPTH = "".join(f"<DEPTH_{k}>" for k in range(100))

@@ -19,9 +19,9 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import progress_monitor._fast_readers as fast_readers
-import progress_monitor.parser as parser
+import progress_monitor._parser as parser
 from progress_monitor import Plan, PlanParseError, Point, Subtask, format_plan, parse_plan
-from progress_monitor.parser import parse_for_monitor
+from progress_monitor._parser import parse_for_monitor
 from strategies import FRAGMENTS, answer_texts, plans
 
 _OLD_DEPTH = re.compile(r"(?:<DEPTH_\d{1,4}>)*<DEPTH_END>")

@@ -9,7 +9,7 @@ import re
 import pytest
 
 from progress_monitor import Plan, PlanError, Point, Subtask
-from progress_monitor.plan import MAX_COUNT, MAX_TRAJECTORY_POINTS, description_problem
+from progress_monitor._plan import MAX_COUNT, MAX_TRAJECTORY_POINTS, description_problem
 
 BOWL = Subtask("pick up the black bowl", Point(82, 146))
 

@@ -14,7 +14,7 @@ import pytest
 from progress_monitor import MonitorConfig, Point
 from progress_monitor.cli import main
 from progress_monitor.offline import iter_episodes, replay
-from progress_monitor.offline.metrics import MetricsAccumulator
+from progress_monitor.offline._metrics import MetricsAccumulator
 from spr_public_log import EXAMPLES, answer, moving, public_episode, write_public_episode
 
 REWIND = "return to initial position"

@@ -14,10 +14,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from progress_monitor import MonitorConfig, Plan, Point, ProgressMonitor, format_plan
-from progress_monitor.errors import PlanParseError
-from progress_monitor.offline.logs import Episode, QueryRecord
-from progress_monitor.offline.replay import read_plan, replay_episode
-from progress_monitor.parser import parse_for_monitor, parse_plan
+from progress_monitor._errors import PlanParseError
+from progress_monitor._parser import parse_for_monitor, parse_plan
+from progress_monitor.offline._logs import Episode, QueryRecord
+from progress_monitor.offline._replay import read_plan, replay_episode
 from strategies import plans
 
 TOKENS = "[[ĠĊ, ĠĠ, Ċ, ĠĊ, ĠĠ, Ċ, ĠĊ]]"
@@ -37,7 +37,7 @@ def spr_text(count: int, trajectory: str = "[[128, 68], [92, 109]]") -> str:
 @pytest.mark.parametrize("preset", ["paper", "sprvla"])
 def test_token_actions_without_a_decoder_do_not_hide_the_count(preset):
     # Before: the sprvla preset (strict) read every token answer as unreadable and never fired.
-    monitor = ProgressMonitor.from_preset(preset)
+    monitor = ProgressMonitor(MonitorConfig.preset(preset))
     monitor.reset("put the bowl on the plate")
     decisions = [monitor.step(spr_text(c)) for c in (1, 2, 2)]
     assert [d.subtask_count for d in decisions] == [1, 2, 2]
@@ -47,7 +47,7 @@ def test_token_actions_without_a_decoder_do_not_hide_the_count(preset):
 
 def test_a_bad_trajectory_keeps_the_count_as_the_public_code_does():
     # The public loop reads the count with its own regex whatever the trajectory holds.
-    monitor = ProgressMonitor.from_preset("sprvla")
+    monitor = ProgressMonitor(MonitorConfig.preset("sprvla"))
     monitor.reset("put the bowl on the plate")
     texts = [spr_text(1), spr_text(2, "[[256, 68]]"), spr_text(2, "[[256, 68]]")]
     decisions = [monitor.step(t) for t in texts]
@@ -78,7 +78,7 @@ def test_strict_monitor_ignores_only_the_action_field():
 
 
 def test_decision_carries_the_plan_it_read_and_round_trips():
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     monitor.reset("task")
     decision = monitor.step(spr_text(1))
     assert decision.plan == parse_plan(spr_text(1), strict=False)

@@ -3,9 +3,9 @@
 Read the plan a policy writes at each query (remaining subtasks with goal points, a planned gripper
 trajectory), detect when progress regresses or stalls, and recover by rewinding::
 
-    from progress_monitor import ProgressMonitor
+    from progress_monitor import MonitorConfig, ProgressMonitor
 
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     monitor.reset("put the bowl on the plate")
     decision = monitor.step(model_answer_text)
     next_instruction = decision.instruction
@@ -13,23 +13,57 @@ trajectory), detect when progress regresses or stalls, and recover by rewinding:
 The core is pure Python (pydantic for configs); it never imports torch, a simulator or a tokenizer.
 Every name loads on first use (a module ``__getattr__``), so ``import progress_monitor`` is quick
 and a process that only parses answers never builds the pydantic config models.
+
+The public API is this package's ``__all__`` and the ``__all__`` of the public subpackages
+``progress_monitor.detectors``, ``.offline``, ``.adapters``, ``.testing`` and of the module
+``progress_monitor.atomic`` (atomic file writes); ``progress_monitor.cli`` is the command line.
+The code lives in private modules (``progress_monitor._monitor``...); the module paths of earlier
+versions (``progress_monitor.monitor``...) still work and warn (:class:`DeprecationWarning`).
 """
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any, Final
+from typing import TYPE_CHECKING, Final
+
+from progress_monitor._lazy import lazy_exports
 
 if TYPE_CHECKING:  # what type checkers and IDEs see; at run time the names load lazily
-    from progress_monitor.actions import ActionDecoder
-    from progress_monitor.adapters import MonitoredLeRobotPolicy, MonitoredPolicy
-    from progress_monitor.broker import ChunkBroker, QueryInfo
-    from progress_monitor.config import (
+    from progress_monitor._actions import BIN_CENTERS, N_BINS, ActionDecoder
+    from progress_monitor._broker import ChunkBroker, QueryInfo
+    from progress_monitor._config import (
         CountRegressionConfig,
         MonitorConfig,
         RewindConfig,
         TrajectoryStagnationConfig,
     )
+    from progress_monitor._errors import (
+        ConfigError,
+        PlanError,
+        PlanParseError,
+        ProgressMonitorError,
+        StateError,
+    )
+    from progress_monitor._extras import install_hint
+    from progress_monitor._formatter import format_plan
+    from progress_monitor._monitor import Decision, ProgressMonitor, build_detector
+    from progress_monitor._parser import MAX_TEXT_LENGTH, parse_for_monitor, parse_plan
+    from progress_monitor._plan import (
+        COORD_MAX,
+        DEPTH_MAX,
+        MAX_COUNT,
+        MAX_DESCRIPTION_LENGTH,
+        MAX_TRAJECTORY_POINTS,
+        PLAN_FIELDS,
+        Plan,
+        Point,
+        Subtask,
+        description_problem,
+    )
+    from progress_monitor._presets import PRESETS
+    from progress_monitor._recorder import Reading, StateRecorder
+    from progress_monitor._recovery import GripperReplay, ReverseReplay
+    from progress_monitor._rewind import REWIND_INSTRUCTION, RewindScheduler
+    from progress_monitor.adapters import MonitoredLeRobotPolicy, MonitoredPolicy
     from progress_monitor.detectors import (
         DETECTORS,
         AllOf,
@@ -48,28 +82,22 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time the names load
         TrajectoryStagnation,
         check_detector,
     )
-    from progress_monitor.errors import (
-        ConfigError,
-        PlanError,
-        PlanParseError,
-        ProgressMonitorError,
-        StateError,
-    )
-    from progress_monitor.formatter import format_plan
-    from progress_monitor.monitor import Decision, ProgressMonitor
     from progress_monitor.offline import CalibrationGrid, LogFormatError, RolloutLogWriter, iter_episodes
-    from progress_monitor.offline.calibrate import calibrate  # the function, not its module
-    from progress_monitor.parser import parse_plan
-    from progress_monitor.plan import Plan, Point, Subtask
-    from progress_monitor.presets import PRESETS
-    from progress_monitor.recorder import Reading, StateRecorder
-    from progress_monitor.recovery import ReverseReplay
-    from progress_monitor.rewind import REWIND_INSTRUCTION, RewindScheduler
+    from progress_monitor.offline._calibrate import calibrate
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "BIN_CENTERS",
+    "COORD_MAX",
+    "DEPTH_MAX",
     "DETECTORS",
+    "MAX_COUNT",
+    "MAX_DESCRIPTION_LENGTH",
+    "MAX_TEXT_LENGTH",
+    "MAX_TRAJECTORY_POINTS",
+    "N_BINS",
+    "PLAN_FIELDS",
     "PRESETS",
     "REWIND_INSTRUCTION",
     "ActionDecoder",
@@ -89,6 +117,7 @@ __all__ = [
     "Detector",
     "DetectorCheckError",
     "DetectorConfig",
+    "GripperReplay",
     "LogFormatError",
     "MonitorConfig",
     "MonitoredLeRobotPolicy",
@@ -113,84 +142,88 @@ __all__ = [
     "TrajectoryStagnation",
     "TrajectoryStagnationConfig",
     "__version__",
+    "build_detector",
     "calibrate",
     "check_detector",
+    "description_problem",
     "format_plan",
+    "install_hint",
     "iter_episodes",
+    "lazy_exports",
+    "parse_for_monitor",
     "parse_plan",
 ]
 
 _HOMES: Final = {
-    "ActionDecoder": "progress_monitor.actions",
+    "BIN_CENTERS": "progress_monitor._actions",
+    "COORD_MAX": "progress_monitor._plan",
+    "DEPTH_MAX": "progress_monitor._plan",
+    "DETECTORS": "progress_monitor.detectors",
+    "MAX_COUNT": "progress_monitor._plan",
+    "MAX_DESCRIPTION_LENGTH": "progress_monitor._plan",
+    "MAX_TEXT_LENGTH": "progress_monitor._parser",
+    "MAX_TRAJECTORY_POINTS": "progress_monitor._plan",
+    "N_BINS": "progress_monitor._actions",
+    "PLAN_FIELDS": "progress_monitor._plan",
+    "PRESETS": "progress_monitor._presets",
+    "REWIND_INSTRUCTION": "progress_monitor._rewind",
+    "ActionDecoder": "progress_monitor._actions",
     "AllOf": "progress_monitor.detectors",
     "Anomaly": "progress_monitor.detectors",
     "AnyOf": "progress_monitor.detectors",
     "CalibrationGrid": "progress_monitor.offline",
-    "ChunkBroker": "progress_monitor.broker",
-    "ConfigError": "progress_monitor.errors",
+    "ChunkBroker": "progress_monitor._broker",
+    "ConfigError": "progress_monitor._errors",
     "CountConfidence": "progress_monitor.detectors",
     "CountConfidenceConfig": "progress_monitor.detectors",
     "CountRegression": "progress_monitor.detectors",
-    "CountRegressionConfig": "progress_monitor.config",
-    "DETECTORS": "progress_monitor.detectors",
+    "CountRegressionConfig": "progress_monitor._config",
     "DebouncedCountRegression": "progress_monitor.detectors",
     "DebouncedCountRegressionConfig": "progress_monitor.detectors",
-    "Decision": "progress_monitor.monitor",
+    "Decision": "progress_monitor._monitor",
     "Detector": "progress_monitor.detectors",
     "DetectorCheckError": "progress_monitor.detectors",
     "DetectorConfig": "progress_monitor.detectors",
+    "GripperReplay": "progress_monitor._recovery",
     "LogFormatError": "progress_monitor.offline",
-    "MonitorConfig": "progress_monitor.config",
+    "MonitorConfig": "progress_monitor._config",
     "MonitoredLeRobotPolicy": "progress_monitor.adapters",
     "MonitoredPolicy": "progress_monitor.adapters",
-    "PRESETS": "progress_monitor.presets",
-    "Plan": "progress_monitor.plan",
-    "PlanError": "progress_monitor.errors",
-    "PlanParseError": "progress_monitor.errors",
-    "Point": "progress_monitor.plan",
-    "ProgressMonitor": "progress_monitor.monitor",
-    "ProgressMonitorError": "progress_monitor.errors",
+    "Plan": "progress_monitor._plan",
+    "PlanError": "progress_monitor._errors",
+    "PlanParseError": "progress_monitor._errors",
+    "Point": "progress_monitor._plan",
+    "ProgressMonitor": "progress_monitor._monitor",
+    "ProgressMonitorError": "progress_monitor._errors",
     "ProgressStall": "progress_monitor.detectors",
     "ProgressStallConfig": "progress_monitor.detectors",
-    "QueryInfo": "progress_monitor.broker",
-    "REWIND_INSTRUCTION": "progress_monitor.rewind",
-    "Reading": "progress_monitor.recorder",
-    "ReverseReplay": "progress_monitor.recovery",
-    "RewindConfig": "progress_monitor.config",
-    "RewindScheduler": "progress_monitor.rewind",
+    "QueryInfo": "progress_monitor._broker",
+    "Reading": "progress_monitor._recorder",
+    "ReverseReplay": "progress_monitor._recovery",
+    "RewindConfig": "progress_monitor._config",
+    "RewindScheduler": "progress_monitor._rewind",
     "RolloutLogWriter": "progress_monitor.offline",
-    "StateError": "progress_monitor.errors",
-    "StateRecorder": "progress_monitor.recorder",
-    "Subtask": "progress_monitor.plan",
+    "StateError": "progress_monitor._errors",
+    "StateRecorder": "progress_monitor._recorder",
+    "Subtask": "progress_monitor._plan",
     "TrajectoryStagnation": "progress_monitor.detectors",
-    "TrajectoryStagnationConfig": "progress_monitor.config",
-    "calibrate": "progress_monitor.offline.calibrate",
+    "TrajectoryStagnationConfig": "progress_monitor._config",
+    "build_detector": "progress_monitor._monitor",
+    "calibrate": "progress_monitor.offline._calibrate",
     "check_detector": "progress_monitor.detectors",
-    "format_plan": "progress_monitor.formatter",
+    "description_problem": "progress_monitor._plan",
+    "format_plan": "progress_monitor._formatter",
+    "install_hint": "progress_monitor._extras",
     "iter_episodes": "progress_monitor.offline",
-    "parse_plan": "progress_monitor.parser",
+    "parse_for_monitor": "progress_monitor._parser",
+    "parse_plan": "progress_monitor._parser",
 }
-"""The submodule that defines each exported name."""
+"""The private module that defines each exported name."""
 
-
-_SUBMODULES: Final = frozenset(
-    {"actions", "adapters", "broker", "config", "detectors", "errors", "formatter", "monitor", "offline",
-     "parser", "plan", "presets", "recorder", "recovery", "rewind"}
+_OLD_MODULES: Final = frozenset(
+    {"actions", "adapters", "atomic", "broker", "config", "detectors", "errors", "formatter", "monitor",
+     "offline", "parser", "plan", "presets", "recorder", "recovery", "rewind", "testing"}
 )  # fmt: skip
-"""Submodules the package imported eagerly before: ``progress_monitor.offline`` still works bare."""
+"""Submodules that resolve as attributes (``progress_monitor.offline``); the deprecated ones warn on use."""
 
-
-def __getattr__(name: str) -> Any:
-    home = _HOMES.get(name)
-    if home is not None:
-        value = getattr(importlib.import_module(home), name)
-    elif name in _SUBMODULES:
-        value = importlib.import_module(f"{__name__}.{name}")
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value  # later lookups skip this function
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *__all__})
+_, __getattr__, __dir__ = lazy_exports(__name__, _HOMES, globals(), submodules=_OLD_MODULES)

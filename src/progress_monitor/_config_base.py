@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from progress_monitor.errors import ConfigError
+from progress_monitor._errors import ConfigError
 
 __all__ = ["NestedConfigError", "_Config", "as_config_error", "validate_nested"]
 

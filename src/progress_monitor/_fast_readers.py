@@ -1,6 +1,6 @@
 """Fast paths of the parser's readers, for the text ``format_plan`` writes and models copy.
 
-Each reads a subset of what its reader in :mod:`progress_monitor.parser` reads, to the same value
+Each reads a subset of what its reader in :mod:`progress_monitor._parser` reads, to the same value
 and end position, with string methods and the C ``json`` scanner instead of Python-level regex
 loops; it returns ``None`` for anything else and the reader takes over (and reports problems
 with their positions). ``tests/test_parser_fast_paths.py`` checks every parse against the
@@ -16,7 +16,7 @@ from collections.abc import Iterator
 from itertools import chain
 from typing import Final
 
-from progress_monitor.plan import COORD_MAX, DEPTH_MAX, Point
+from progress_monitor._plan import COORD_MAX, DEPTH_MAX, Point
 
 __all__ = ["depth_codes", "json_points", "json_rows", "near_fields"]
 

@@ -15,25 +15,25 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, Final, TextIO
 
+from progress_monitor._config import MonitorConfig
+from progress_monitor._errors import ConfigError
 from progress_monitor.atomic import atomic_write
-from progress_monitor.config import MonitorConfig
-from progress_monitor.detectors.registry import DETECTORS, detector_type
-from progress_monitor.detectors.spec import DetectorConfig
-from progress_monitor.errors import ConfigError
-from progress_monitor.offline.calibrate import CalibrationGrid, CalibrationResult, calibrate
-from progress_monitor.offline.logs import (
+from progress_monitor.detectors._registry import DETECTORS, detector_type
+from progress_monitor.detectors._spec import DetectorConfig
+from progress_monitor.offline._calibrate import CalibrationGrid, CalibrationResult, calibrate
+from progress_monitor.offline._logs import (
     Episode,
     LogFormatError,
     PartialRecordError,
     iter_episodes,
     recorded_rewinds,
 )
-from progress_monitor.offline.metrics import markdown_table
-from progress_monitor.offline.progress import Progress
-from progress_monitor.offline.replay import replay
-from progress_monitor.offline.report import ReplayReport, firing_lines
+from progress_monitor.offline._metrics import markdown_table
+from progress_monitor.offline._progress import Progress
+from progress_monitor.offline._replay import replay
+from progress_monitor.offline._report import ReplayReport, firing_lines
 
-__all__ = ["main"]
+__all__ = ["config_argument", "main"]
 
 EXIT_OK: Final = 0
 EXIT_BAD_INPUT: Final = 1
@@ -142,9 +142,22 @@ def _names(text: str) -> tuple[str, ...]:
     return tuple(t.strip() for t in text.split(",") if t.strip())
 
 
+def config_argument(spec: str) -> MonitorConfig:
+    """The config a command-line argument names: ``preset:NAME`` (:meth:`MonitorConfig.preset`) or a
+    JSON file (:meth:`MonitorConfig.from_file`).
+
+    Example:
+        >>> config_argument("preset:sprvla") == MonitorConfig.preset("sprvla")
+        True
+    """
+    if spec.startswith("preset:"):
+        return MonitorConfig.preset(spec.removeprefix("preset:"))
+    return MonitorConfig.from_file(spec)
+
+
 def _config(spec: str) -> MonitorConfig:
     try:
-        return MonitorConfig.from_file(spec)
+        return config_argument(spec)
     except ConfigError as err:
         raise _UsageError(f"bad config {spec!r}: {err}") from None
 
@@ -284,7 +297,7 @@ def _replay(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         }
         atomic_write(args.json, json.dumps(data, indent=2) + "\n")
     if args.plot is not None:
-        from progress_monitor.offline.plots import plot_timeline
+        from progress_monitor.offline._plots import plot_timeline
 
         try:
             plot_timeline(report.shown(), args.plot)

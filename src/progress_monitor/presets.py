@@ -1,60 +1,8 @@
-"""Named monitor configurations."""
+"""Deprecated path: the code moved to :mod:`progress_monitor._presets`.
 
-from __future__ import annotations
+Import its public names from :mod:`progress_monitor`.
+"""
 
-from collections.abc import Callable
-from typing import Final
+from progress_monitor._deprecated import alias_module
 
-from progress_monitor.config import (
-    CountRegressionConfig,
-    MonitorConfig,
-    RewindConfig,
-    TrajectoryStagnationConfig,
-)
-from progress_monitor.errors import ConfigError
-
-__all__ = ["PRESETS", "preset_config"]
-
-
-def _paper() -> MonitorConfig:
-    """The SPR paper: count window 4 and trajectory window 8 (exact), rewind for 3 queries."""
-    return MonitorConfig(
-        detectors=(
-            CountRegressionConfig(window=4, confirm=2, rise=1, drop=None),
-            TrajectoryStagnationConfig(window=8, tolerance=0.0),
-        ),
-        rewind=RewindConfig(steps=3),
-        combine="any",
-        parse="lenient",
-    )
-
-
-def _sprvla() -> MonitorConfig:
-    """The public SPR evaluation code: counts only (rise by 1 or collapse by 2, confirmed against
-    the 3rd and 4th newest readings), no stagnation check, unparseable queries skipped. Each field
-    is read on its own, as the public parser does: a flawed trajectory leaves the count readable."""
-    return MonitorConfig(
-        detectors=(
-            CountRegressionConfig(window=4, confirm=2, rise=1, drop=2, on_missing="skip"),
-            TrajectoryStagnationConfig(enabled=False),
-        ),
-        rewind=RewindConfig(steps=3, cooldown=0, max_rewinds=None),
-        combine="any",
-        parse="lenient",
-    )
-
-
-PRESETS: Final[dict[str, Callable[[], MonitorConfig]]] = {"paper": _paper, "sprvla": _sprvla}
-"""Preset name -> factory. ``paper`` follows the method as published; ``sprvla`` reproduces the
-released evaluation loop's rules exactly."""
-
-
-def preset_config(name: str) -> MonitorConfig:
-    """The :class:`MonitorConfig` of preset ``name``; :class:`ConfigError` lists the valid names."""
-    try:
-        factory = PRESETS[name]
-    except (KeyError, TypeError):
-        raise ConfigError(
-            "preset", name, f"unknown preset; valid names: {', '.join(sorted(PRESETS))}"
-        ) from None
-    return factory()
+__getattr__, __dir__ = alias_module(__name__, "progress_monitor._presets")

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Final
 
-from progress_monitor._extras import install_hint
+from progress_monitor import install_hint
 
 __all__ = ["main"]
 

@@ -219,9 +219,10 @@ def run_demo(
         ConfigError: ``monitor_config`` cannot be read.
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from progress_monitor import MonitorConfig, ProgressMonitor
+    from progress_monitor import ProgressMonitor
+    from progress_monitor.cli import config_argument
 
-    config = MonitorConfig.from_file(monitor_config)
+    config = config_argument(monitor_config)
     described = (
         f"preset '{monitor_config.removeprefix('preset:')}'"
         if monitor_config.startswith("preset:")

@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from progress_monitor.plan import description_problem
+from progress_monitor._plan import description_problem
 from spr_reference.curation import CurationError, Episode, GoalSpec, Segment, TaskStructure, TemplateDescriber
 
 

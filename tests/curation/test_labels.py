@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from progress_monitor.plan import Point
+from progress_monitor._plan import Point
 from spr_reference.curation import LabelConfig, compute_labels
 from spr_reference.curation.labels import sample_frames
 from spr_reference.curation.labels_reference import reference_frame_labels, reference_plans

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from progress_monitor import parse_plan
-from progress_monitor.plan import description_problem
+from progress_monitor._plan import description_problem
 from spr_reference.curation import (
     CurationError,
     CurationPipeline,

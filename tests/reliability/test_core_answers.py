@@ -33,7 +33,7 @@ def test_item1_any_whitespace_inside_an_action_row(space: str, strict: bool) -> 
 def test_item1_the_reported_answer_no_longer_crashes_step_replay_and_calibrate(tmp_path: Path) -> None:
     answer = "The number of subtasks is 2. " + ACT + "[[1,\x1c2]]"
     assert parse_plan(answer, strict=False).actions == ((1.0, 2.0),)
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     monitor.reset("task")
     decision = monitor.step(answer)
     assert decision.parse_error is None and decision.subtask_count == 2

@@ -168,14 +168,14 @@ def test_reverse_replay_is_a_rewind_and_undoes_what_was_executed(lift_env: SimEn
 
 
 def test_records_and_logs_keep_the_monitors_reading_and_the_models_text(lift_env: SimEnv, tmp_path) -> None:
-    from progress_monitor import ProgressMonitor, iter_episodes
+    from progress_monitor import MonitorConfig, ProgressMonitor, iter_episodes
     from spr_reference.eval.episode import write_episode_log
 
     policy, _ = rising_policy([2, 2, 1])
     result = run_episode(
         lift_env,
         policy,
-        ProgressMonitor.from_preset("paper"),
+        ProgressMonitor(MonitorConfig.preset("paper")),
         init_state=0,
         render=False,
         max_steps=12,

@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from progress_monitor import Plan, Point, ProgressMonitor, Subtask
+from progress_monitor import MonitorConfig, Plan, Point, ProgressMonitor, Subtask
 from spr_reference.viz.annotate import COLORS, FrameInfo, annotate_frame, draw_disc, draw_polyline
 from spr_reference.viz.timeline import (
     FAULT_BANNER_STEPS,
@@ -32,7 +32,7 @@ def _plan(count: int) -> Plan:
 
 def _episode() -> tuple[SimpleNamespace, FrameCapture]:
     """Counts 2,1,1,2,2 -> the paper preset rewinds at query 4 (3 rewind queries), then success."""
-    monitor = ProgressMonitor.from_preset("paper")
+    monitor = ProgressMonitor(MonitorConfig.preset("paper"))
     monitor.reset("pick up the red cube")
     queries, instruction = [], "pick up the red cube"
     capture = FrameCapture()

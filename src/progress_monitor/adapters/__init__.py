@@ -7,16 +7,16 @@
   vector env) reporting the decision in ``info``; loaded lazily, they need the ``gym`` extra
   (``pip install -e ".[gym]"`` from a clone).
 
-All of them broker chunks with :class:`~progress_monitor.broker.ChunkBroker` and call ``on_query``
-with a :class:`~progress_monitor.broker.QueryInfo` (episode id, query index, env step...).
+All of them broker chunks with :class:`~progress_monitor.ChunkBroker` and call ``on_query``
+with a :class:`~progress_monitor.QueryInfo` (episode id, query index, env step...).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from progress_monitor.adapters.lerobot import MonitoredLeRobotPolicy
-from progress_monitor.adapters.monitored_policy import AnswerReader, MonitoredPolicy, read_answer
+from progress_monitor.adapters._lerobot import MonitoredLeRobotPolicy
+from progress_monitor.adapters._monitored_policy import AnswerReader, MonitoredPolicy, read_answer
 
 __all__ = [
     "AnswerReader",
@@ -30,11 +30,11 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     if name == "ProgressMonitorWrapper":
-        from progress_monitor.adapters.gym_wrapper import ProgressMonitorWrapper
+        from progress_monitor.adapters._gym_wrapper import ProgressMonitorWrapper
 
         return ProgressMonitorWrapper
     if name == "ProgressMonitorVectorWrapper":
-        from progress_monitor.adapters.gym_vector import ProgressMonitorVectorWrapper
+        from progress_monitor.adapters._gym_vector import ProgressMonitorVectorWrapper
 
         return ProgressMonitorVectorWrapper
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -7,8 +7,8 @@ import warnings
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any, Literal
 
-from progress_monitor.errors import StateError
-from progress_monitor.plan import Plan
+from progress_monitor._errors import StateError
+from progress_monitor._plan import Plan
 
 __all__ = [
     "AnswerWatch",

@@ -1,26 +1,26 @@
 """Detectors: small composable strategies that watch a policy's plans for lost progress."""
 
-from progress_monitor.detectors.base import MISSING_POLICIES, Anomaly, Detector, MissingPolicy
-from progress_monitor.detectors.checker import DetectorCheckError, check_detector, probe_sequences
-from progress_monitor.detectors.combinators import AllOf, AnyOf
-from progress_monitor.detectors.confidence import CountConfidence, CountConfidenceConfig
-from progress_monitor.detectors.count_regression import CountRegression, CountRegressionConfig
-from progress_monitor.detectors.debounced import DebouncedCountRegression, DebouncedCountRegressionConfig
-from progress_monitor.detectors.registry import (
+from progress_monitor.detectors._base import MISSING_POLICIES, Anomaly, Detector, MissingPolicy
+from progress_monitor.detectors._checker import DetectorCheckError, check_detector, probe_sequences
+from progress_monitor.detectors._combinators import AllOf, AnyOf
+from progress_monitor.detectors._confidence import CountConfidence, CountConfidenceConfig
+from progress_monitor.detectors._count_regression import CountRegression, CountRegressionConfig
+from progress_monitor.detectors._debounced import DebouncedCountRegression, DebouncedCountRegressionConfig
+from progress_monitor.detectors._registry import (
     DETECTORS,
     UnknownDetectorError,
     detector_type,
     register_detector,
 )
-from progress_monitor.detectors.spec import Axis, DetectorConfig
-from progress_monitor.detectors.stagnation import (
+from progress_monitor.detectors._spec import Axis, DetectorConfig
+from progress_monitor.detectors._stagnation import (
     TrajectoryStagnation,
     TrajectoryStagnationConfig,
     trajectory_spread,
 )
-from progress_monitor.detectors.stall import ProgressStall, ProgressStallConfig, StallRecorder
-from progress_monitor.detectors.time_budget import TimeBudget, TimeBudgetConfig
-from progress_monitor.detectors.window import WindowDetector
+from progress_monitor.detectors._stall import ProgressStall, ProgressStallConfig, StallRecorder
+from progress_monitor.detectors._time_budget import TimeBudget, TimeBudgetConfig
+from progress_monitor.detectors._window import WindowDetector
 
 __all__ = [
     "DETECTORS",

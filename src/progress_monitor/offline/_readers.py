@@ -1,4 +1,4 @@
-"""The streaming reader of our rollout logs (see :mod:`progress_monitor.offline.logs`); the SPR
+"""The streaming reader of our rollout logs (see :mod:`progress_monitor.offline._logs`); the SPR
 reader is in :mod:`progress_monitor.offline._spr_reader`."""
 
 from __future__ import annotations
@@ -8,15 +8,15 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from progress_monitor.errors import PlanError
-from progress_monitor.offline.logs import (
+from progress_monitor._errors import PlanError
+from progress_monitor._plan import Plan
+from progress_monitor.offline._logs import (
     ROLLOUT_FORMAT,
     ROLLOUT_VERSION,
     Episode,
     LogFormatError,
     QueryRecord,
 )
-from progress_monitor.plan import Plan
 
 __all__ = ["read_rollout"]
 

@@ -1,4 +1,4 @@
-"""The reader of the public SPR per-frame logs (see :mod:`progress_monitor.offline.logs`).
+"""The reader of the public SPR per-frame logs (see :mod:`progress_monitor.offline._logs`).
 
 How the public evaluation (TingjunDai/SPRVLA, ``experiments/libero/run_libero_eval_vllm.py``,
 ``eval_libero`` and ``annotate_frame``) fills a log, and how it is read back:
@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
 
-from progress_monitor.offline._readers import _json_line, _json_lines, _missing, _text
-from progress_monitor.offline.logs import (
+from progress_monitor._rewind import REWIND_INSTRUCTION
+from progress_monitor.offline._logs import (
     _SPR_REQUIRED,
     Episode,
     LogFormatError,
@@ -36,7 +36,7 @@ from progress_monitor.offline.logs import (
     QueryRecord,
     spr_frame_reading,
 )
-from progress_monitor.rewind import REWIND_INSTRUCTION
+from progress_monitor.offline._readers import _json_line, _json_lines, _missing, _text
 
 __all__ = ["SprReadState", "read_spr"]
 

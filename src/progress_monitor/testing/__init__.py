@@ -35,7 +35,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from progress_monitor.testing.properties import (
+from progress_monitor.testing._properties import (
     ProgressBounds,
     PropertyViolation,
     check_fires_on_regression,
@@ -60,7 +60,7 @@ _STRATEGIES = (
     "trajectory_sequences",
     "whitespace_runs",
 )
-"""Loaded from :mod:`progress_monitor.testing.strategies` on first use (they need hypothesis)."""
+"""Loaded from :mod:`progress_monitor.testing._strategies` on first use (they need hypothesis)."""
 
 __all__ = [
     "ProgressBounds",
@@ -76,7 +76,7 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     if name in _STRATEGIES:
-        from progress_monitor.testing import strategies
+        from progress_monitor.testing import _strategies as strategies
 
         return getattr(strategies, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -16,7 +16,7 @@ Schema (version 1)::
 ``start`` and ``end`` are inclusive frame indices (``0 <= start <= end``); segments of a demo are in
 time order and do not overlap (gaps are allowed: a gap's frames count toward the next segment).
 ``description`` is optional (missing or ``null``: the task's templates describe the segment) and must
-satisfy :func:`progress_monitor.plan.description_problem`. No other keys are allowed.
+satisfy :func:`progress_monitor.description_problem`. No other keys are allowed.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Final
 
-from progress_monitor.plan import description_problem
+from progress_monitor import description_problem
 from spr_reference.curation.episode import Episode
 from spr_reference.curation.errors import AnnotationError
 from spr_reference.curation.segmentation import Segment

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Protocol, runtime_checkable
 
-from progress_monitor.plan import description_problem
+from progress_monitor import description_problem
 from spr_reference.curation.episode import Episode, GoalSpec
 from spr_reference.curation.errors import CurationError
 from spr_reference.curation.segmentation import Segment

@@ -20,7 +20,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor.plan import Plan, Point, Subtask
+from progress_monitor import Plan, Point, Subtask
 
 __all__ = ["VARIANTS", "FrameLabels", "LabelConfig", "Variant", "compute_labels", "sample_frames"]
 

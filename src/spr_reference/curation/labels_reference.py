@@ -11,7 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor.plan import Plan, Point, Subtask
+from progress_monitor import Plan, Point, Subtask
 from spr_reference.curation.labels import LabelConfig
 
 __all__ = ["reference_frame_labels", "reference_plans"]

@@ -22,9 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor import format_plan
-from progress_monitor.errors import PlanError
-from progress_monitor.plan import Plan
+from progress_monitor import Plan, PlanError, format_plan
 from spr_reference.curation.depth import DepthCodes
 from spr_reference.curation.descriptions import Describer, TemplateDescriber
 from spr_reference.curation.episode import Episode

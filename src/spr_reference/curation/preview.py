@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from progress_monitor import Plan
 from progress_monitor.atomic import atomic_path
-from progress_monitor.plan import Plan
 from spr_reference.curation.episode import GRID_SIZE
 
 __all__ = ["draw_plan", "write_previews"]
@@ -29,7 +29,7 @@ def draw_plan(
     the current gripper point (a square) to its end; the count and descriptions go in the caption.
 
     Example:
-        >>> from progress_monitor.plan import Point
+        >>> from progress_monitor import Point
         >>> draw_plan(None, Plan(trajectory=(Point(10, 10), Point(90, 60))), "/tmp/p.png")  # doctest: +SKIP
     """
     import matplotlib

@@ -41,8 +41,8 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
+from progress_monitor import Plan
 from progress_monitor.atomic import atomic_write, remove_stale_temps
-from progress_monitor.plan import Plan
 from spr_reference.curation.episode import Episode
 from spr_reference.curation.errors import CurationError
 from spr_reference.curation.pipeline import CurationPipeline

@@ -27,7 +27,7 @@ from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from typing import Any, Final
 
-from progress_monitor._extras import install_hint
+from progress_monitor import install_hint
 from spr_reference.eval.episode import EpisodeJob, run_job
 
 __all__ = ["BACKENDS", "run_jobs"]

@@ -37,7 +37,8 @@ def parse_monitor_configs(items: list[str]) -> dict[str, Any]:
     Raises:
         ValueError: a bad name, a duplicate, or a config that cannot be read (the message says which).
     """
-    from progress_monitor import ConfigError, MonitorConfig
+    from progress_monitor import ConfigError
+    from progress_monitor.cli import config_argument
     from spr_reference.eval.policies import BASE_POLICIES, MODIFIERS
 
     out: dict[str, Any] = {}
@@ -54,7 +55,7 @@ def parse_monitor_configs(items: list[str]) -> dict[str, Any]:
         if name in out:
             raise ValueError(f"--monitor-config {item!r}: the name {name!r} is given twice")
         try:
-            out[name] = MonitorConfig.from_file(spec)
+            out[name] = config_argument(spec)
         except ConfigError as err:
             raise ValueError(f"--monitor-config {item!r}: {err}") from None
     return out

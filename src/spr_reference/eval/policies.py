@@ -44,8 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final, Literal
 
-from progress_monitor import MonitorConfig, ProgressMonitor, RewindConfig
-from progress_monitor.presets import PRESETS, preset_config
+from progress_monitor import PRESETS, MonitorConfig, ProgressMonitor, RewindConfig
 from spr_reference.model.checkpoint_files import checkpoint_filename, find_checkpoint
 
 __all__ = [
@@ -145,7 +144,7 @@ class PolicySpec:
         ``None`` without a monitor."""
         if self.monitor_mode is None:
             return None
-        base = self.config if self.config is not None else preset_config(preset)
+        base = self.config if self.config is not None else MonitorConfig.preset(preset)
         rewind = RewindConfig.model_validate({**base.rewind.model_dump(), "mode": self.monitor_mode})
         config: MonitorConfig = MonitorConfig.model_validate(
             {**base.model_dump(), "rewind": rewind.model_dump()}
@@ -196,7 +195,10 @@ def resolve_policy(
             f"unknown policy {base!r} in {name!r}; valid base names: {', '.join(sorted(BASE_POLICIES))}"
         )
     variant, mode = BASE_POLICIES[base]
-    named: dict[str, MonitorConfig] = {**{p: preset_config(p) for p in PRESETS}, **(monitor_configs or {})}
+    named: dict[str, MonitorConfig] = {
+        **{p: MonitorConfig.preset(p) for p in PRESETS},
+        **(monitor_configs or {}),
+    }
     chosen: str | None = None
     for mod in mods:
         if mod in MODIFIERS:

@@ -11,7 +11,7 @@ allowed token, so every finished answer is well formed and reads back with
 - a count is in ``0..max_count``; with ``tie_count`` the number of subtasks equals the count
   (a count of 0 writes the empty points-only list, as ``format_plan`` does);
 - a description is 1 to ``max_description_words`` whole learned words; its first word passes
-  :func:`progress_monitor.plan.description_problem` and no word holds ``[`` or ``]``, so no
+  :func:`progress_monitor.description_problem` and no word holds ``[`` or ``]``, so no
   description can read as a point or start with a list separator;
 - a trajectory has 1 to ``max_trajectory`` points; an action chunk exactly ``chunk`` rows of
   ``action_dims`` bins.
@@ -28,7 +28,7 @@ from typing import Final, Literal
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 
-from progress_monitor.plan import description_problem
+from progress_monitor import description_problem
 from spr_reference.model.errors import TokenizerError
 from spr_reference.model.tokenizer import (
     ACT_BASE,

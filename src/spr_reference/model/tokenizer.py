@@ -12,7 +12,7 @@ Vocabulary (ids are fixed except the learned words at the end):
 
 - specials ``<pad> <bos> <eos> <end> <at> <row>`` and one marker per field;
 - numbers ``0..255`` (coordinates and counts), depth codes ``<DEPTH_0..127>``, action bins
-  ``<ACT_0..254>`` (the 255 bins of :data:`progress_monitor.actions.BIN_CENTERS`);
+  ``<ACT_0..254>`` (the 255 bins of :data:`progress_monitor.BIN_CENTERS`);
 - text: a bare word start, every printable ASCII character as a word start and as a
   continuation, the 256 UTF-8 bytes, and the whole words learned from the records.
 
@@ -31,8 +31,7 @@ from collections import Counter
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING, Any, Final
 
-from progress_monitor import ActionDecoder, Plan, PlanError, format_plan, parse_plan
-from progress_monitor.actions import BIN_CENTERS
+from progress_monitor import BIN_CENTERS, ActionDecoder, Plan, PlanError, format_plan, parse_plan
 from spr_reference.model.errors import TokenizerError
 
 if TYPE_CHECKING:

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from progress_monitor.actions import BIN_CENTERS
+from progress_monitor import BIN_CENTERS
 from progress_monitor.atomic import atomic_write, remove_stale_temps
 from spr_reference.model.augment import augment_batch, step_generator
 from spr_reference.model.checkpoint import load_checkpoint, load_optimizer, optimizer_path, save_checkpoint

@@ -14,7 +14,7 @@ import warnings
 from types import ModuleType
 from typing import Any
 
-from progress_monitor._extras import install_hint
+from progress_monitor import install_hint
 
 __all__ = ["INSTALL_HINT", "libero_modules", "robosuite"]
 

@@ -47,7 +47,7 @@ from typing import Any, Final, NoReturn
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor._extras import install_hint
+from progress_monitor import install_hint
 from spr_reference.sim.hdf5_checks import H5_READ_ERRORS, MAX_DIM, HDF5Reader, check_superblock
 
 __all__ = [

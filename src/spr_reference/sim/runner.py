@@ -149,7 +149,7 @@ def _read(answer: Plan | str, decision: Any) -> tuple[Plan | None, str | None]:
         return decision.plan, getattr(decision, "parse_error", None)
     if isinstance(answer, Plan):
         return answer, None
-    from progress_monitor.parser import parse_for_monitor
+    from progress_monitor import parse_for_monitor
 
     return parse_for_monitor(answer)
 

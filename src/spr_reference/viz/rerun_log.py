@@ -25,7 +25,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from progress_monitor._extras import install_hint
+from progress_monitor import install_hint
 from progress_monitor.atomic import atomic_path
 from spr_reference.viz.timeline import REWIND, FrameCapture, episode_events, query_at, query_info
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor._extras import install_hint
+from progress_monitor import install_hint
 from progress_monitor.atomic import atomic_path
 from spr_reference.viz.annotate import annotate_frame
 from spr_reference.viz.timeline import FrameCapture, episode_frames

@@ -36,7 +36,7 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor._extras import install_hint
+from progress_monitor import install_hint
 from spr_reference.curation.episode import Episode
 from spr_reference.curation.sources.base import DemoRef, SourceError, _check_orientation, to_policy_frames
 from spr_reference.curation.sources.scene import LiberoScenes, Scenes

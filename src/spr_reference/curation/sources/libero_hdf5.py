@@ -40,7 +40,7 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor._extras import install_hint
+from progress_monitor import install_hint
 from spr_reference.curation.episode import Episode, TaskStructure
 from spr_reference.curation.hdf5 import task_structure_from_bddl
 from spr_reference.curation.sources.base import DemoRef, SourceError, to_policy_frames

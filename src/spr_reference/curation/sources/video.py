@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor._extras import install_hint
+from progress_monitor import install_hint
 from spr_reference.curation.sources.base import SourceError
 
 __all__ = ["decode_frames"]

@@ -1,0 +1,172 @@
+"""The rewind scheduler: which instruction the policy gets, and when a rewind may start."""
+
+from __future__ import annotations
+
+from typing import Any, Final
+
+from progress_monitor._errors import ConfigError, StateError
+from progress_monitor.detectors._base import check_int
+
+__all__ = ["REWIND_INSTRUCTION", "RewindScheduler"]
+
+REWIND_INSTRUCTION: Final = "return to initial position"
+"""The instruction SPR models learned from reversed demonstrations."""
+
+
+class RewindScheduler:
+    """Swaps the task instruction for the rewind instruction for ``steps`` model queries.
+
+    The scheduler is driven once per model query, *after* the query's answer was read:
+    :meth:`start` on an anomaly (if :meth:`can_start`), otherwise :meth:`advance`. The
+    :attr:`instruction` is what the policy gets at the *next* query. A rewind started after query
+    ``t`` puts the rewind instruction in force for queries ``t+1 .. t+steps``; the original
+    instruction is back from query ``t+steps+1``.
+
+    Args:
+        instruction: the rewind instruction.
+        steps: how many model queries a rewind lasts (>= 1; the paper found 3 best).
+        cooldown: queries after a rewind ends before another may start (>= 0).
+        max_rewinds: the most rewinds per episode, or ``None`` for no limit.
+
+    Example:
+        >>> s = RewindScheduler(steps=2)
+        >>> s.reset("stack the red cube on the green one")
+        >>> s.start(); [s.instruction, s.advance(), s.advance(), s.instruction]
+        ['return to initial position', False, True, 'stack the red cube on the green one']
+    """
+
+    __slots__ = (
+        "_cooldown_left",
+        "_original",
+        "_remaining",
+        "_rewinds",
+        "cooldown",
+        "max_rewinds",
+        "rewind_instruction",
+        "steps",
+    )
+
+    def __init__(
+        self,
+        instruction: str = REWIND_INSTRUCTION,
+        *,
+        steps: int = 3,
+        cooldown: int = 0,
+        max_rewinds: int | None = None,
+    ) -> None:
+        if not isinstance(instruction, str) or not instruction.strip():
+            raise ConfigError("instruction", instruction, "must be a non-empty string")
+        self.rewind_instruction = instruction
+        self.steps = check_int("steps", steps, 1)
+        self.cooldown = check_int("cooldown", cooldown, 0)
+        self.max_rewinds = None if max_rewinds is None else check_int("max_rewinds", max_rewinds, 0)
+        self._original: str | None = None
+        self._remaining = 0
+        self._rewinds = 0
+        self._cooldown_left = 0
+
+    def reset(self, instruction: str) -> None:
+        """Start an episode with ``instruction`` as the original task instruction."""
+        if not isinstance(instruction, str):
+            raise ConfigError("instruction", instruction, "must be a string")
+        self._original = instruction
+        self._remaining = 0
+        self._rewinds = 0
+        self._cooldown_left = 0
+
+    @property
+    def original(self) -> str:
+        """The episode's task instruction."""
+        if self._original is None:
+            raise StateError("RewindScheduler used before reset(instruction)")
+        return self._original
+
+    @property
+    def active(self) -> bool:
+        """Whether the rewind instruction is in force."""
+        return self._remaining > 0
+
+    @property
+    def remaining(self) -> int:
+        """Model queries left in the current rewind (0 when none is active)."""
+        return self._remaining
+
+    @property
+    def rewinds(self) -> int:
+        """How many rewinds started this episode."""
+        return self._rewinds
+
+    @property
+    def instruction(self) -> str:
+        """The instruction for the next model query."""
+        if self._remaining > 0:
+            return self.rewind_instruction
+        return self._original if self._original is not None else self.original  # raises before reset()
+
+    def blocked_by(self) -> str | None:
+        """Why a rewind cannot start now (``"rewinding"``, ``"cooldown"``, ``"max_rewinds"``), or None."""
+        if self._remaining > 0:
+            return "rewinding"
+        if self.max_rewinds is not None and self._rewinds >= self.max_rewinds:
+            return "max_rewinds"
+        if self._cooldown_left > 0:
+            return "cooldown"
+        return None
+
+    def can_start(self) -> bool:
+        """Whether :meth:`start` would start a rewind now."""
+        return self.blocked_by() is None
+
+    def start(self, queries: int | None = None) -> None:
+        """Start a rewind lasting ``queries`` (default :attr:`steps`) model queries."""
+        reason = self.blocked_by()
+        if reason is not None:
+            raise StateError(f"cannot start a rewind now: {reason}")
+        _ = self.original  # raises before reset()
+        self._remaining = self.steps if queries is None else check_int("queries", queries, 0)
+        self._rewinds += 1
+        if self._remaining == 0:
+            self._cooldown_left = self.cooldown
+
+    def advance(self) -> bool:
+        """Count one model query; return True if this query ended the rewind in force."""
+        if self._remaining > 0:
+            self._remaining -= 1
+            if self._remaining == 0:
+                self._cooldown_left = self.cooldown
+                return True
+            return False
+        if self._cooldown_left > 0:
+            self._cooldown_left -= 1
+        return False
+
+    def state_dict(self) -> dict[str, Any]:
+        """The scheduler's state as plain data."""
+        return {
+            "original": self._original,
+            "remaining": self._remaining,
+            "rewinds": self._rewinds,
+            "cooldown_left": self._cooldown_left,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a state saved by :meth:`state_dict`."""
+        try:
+            original = state["original"]
+            remaining, rewinds, cooldown_left = (
+                int(state["remaining"]),
+                int(state["rewinds"]),
+                int(state["cooldown_left"]),
+            )
+        except (KeyError, TypeError, ValueError) as err:
+            raise StateError(f"RewindScheduler: bad saved state: {err!r}") from None
+        if original is not None and not isinstance(original, str):
+            raise StateError(f"RewindScheduler: bad saved instruction {original!r}")
+        self._original = original
+        self._remaining, self._rewinds, self._cooldown_left = remaining, rewinds, cooldown_left
+
+    def __repr__(self) -> str:
+        return (
+            f"RewindScheduler(instruction={self.rewind_instruction!r}, steps={self.steps}, "
+            f"cooldown={self.cooldown}, max_rewinds={self.max_rewinds})"
+        )
