@@ -107,7 +107,7 @@ configs = st.builds(
             "cooldown": st.integers(0, 5),
             "max_rewinds": st.one_of(st.none(), st.integers(0, 5)),
             "mode": st.sampled_from(["instruction", "reverse_replay"]),
-            "instruction": st.text(min_size=1, max_size=40),
+            "instruction": st.text(min_size=1, max_size=40).filter(str.strip),  # blank ones are refused
         }
     ),
     combine=st.sampled_from(["any", "all"]),

@@ -178,3 +178,48 @@ def test_replay_twice_returns_to_start(actions, horizon):
     for dim in range(6):
         total = sum(a[dim] for a in kept) + sum(r[dim] for r in recovery)
         assert abs(total) < 1e-9
+
+
+@pytest.mark.parametrize(
+    ("cooldown", "max_rewinds", "replays", "blocked"),
+    [
+        (0, None, 1, None),  # no cooldown: the next recovery may start at once
+        (2, None, 1, "cooldown"),  # the cooldown starts at once: the replay takes no query
+        (0, 1, 1, "max_rewinds"),  # a replay counts against max_rewinds, exactly full
+        (0, 2, 1, None),  # one short of the limit
+    ],
+)
+def test_start_replay_counts_a_recovery_without_changing_the_instruction(
+    cooldown, max_rewinds, replays, blocked
+):
+    s = RewindScheduler(steps=3, cooldown=cooldown, max_rewinds=max_rewinds)
+    s.reset("lift the cube")
+    for _ in range(replays):
+        s.start_replay()
+    assert (s.active, s.remaining, s.rewinds, s.instruction) == (False, 0, replays, "lift the cube")
+    assert s.blocked_by() == blocked
+
+
+def test_start_replay_is_refused_like_start():
+    s = RewindScheduler(max_rewinds=0)
+    with pytest.raises(StateError, match=re.escape("RewindScheduler used before reset(instruction)")):
+        RewindScheduler().start_replay()
+    s.reset("lift the cube")
+    with pytest.raises(StateError, match=re.escape("cannot start a rewind now: max_rewinds")):
+        s.start_replay()
+    assert s.rewinds == 0
+
+
+@given(st.integers(0, 4), st.lists(st.booleans(), max_size=12))
+def test_start_replay_equals_a_rewind_of_no_queries(cooldown, events):
+    replay, zero = RewindScheduler(cooldown=cooldown), RewindScheduler(cooldown=cooldown)
+    for s in (replay, zero):
+        s.reset("task")
+    for anomaly in events:
+        if anomaly and replay.can_start():
+            replay.start_replay()
+            zero.start(0)
+        else:
+            replay.advance()
+            zero.advance()
+        assert replay.state_dict() == zero.state_dict()

@@ -31,6 +31,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time the names load
     from progress_monitor._actions import BIN_CENTERS, N_BINS, ActionDecoder
     from progress_monitor._broker import ChunkBroker, QueryInfo
     from progress_monitor._config import (
+        PRESETS,
         CountRegressionConfig,
         MonitorConfig,
         RewindConfig,
@@ -59,7 +60,6 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time the names load
         Subtask,
         description_problem,
     )
-    from progress_monitor._presets import PRESETS
     from progress_monitor._recorder import Reading, StateRecorder
     from progress_monitor._recovery import GripperReplay, ReverseReplay
     from progress_monitor._rewind import REWIND_INSTRUCTION, RewindScheduler
@@ -165,7 +165,7 @@ _HOMES: Final = {
     "MAX_TRAJECTORY_POINTS": "progress_monitor._plan",
     "N_BINS": "progress_monitor._actions",
     "PLAN_FIELDS": "progress_monitor._plan",
-    "PRESETS": "progress_monitor._presets",
+    "PRESETS": "progress_monitor._config",
     "REWIND_INSTRUCTION": "progress_monitor._rewind",
     "ActionDecoder": "progress_monitor._actions",
     "AllOf": "progress_monitor.detectors",

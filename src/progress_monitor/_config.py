@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import json
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 from pydantic import Field, SerializeAsAny, field_validator, model_validator
 
@@ -19,6 +19,7 @@ from progress_monitor.detectors._spec import DetectorConfig
 from progress_monitor.detectors._stagnation import TrajectoryStagnationConfig
 
 __all__ = [
+    "PRESETS",
     "CountRegressionConfig",
     "DetectorConfig",
     "MonitorConfig",
@@ -184,9 +185,13 @@ class MonitorConfig(_Config):
             >>> MonitorConfig.preset("sprvla").stagnation.enabled
             False
         """
-        from progress_monitor._presets import build_preset
-
-        return build_preset(name)
+        try:
+            factory = PRESETS[name]
+        except (KeyError, TypeError):
+            raise ConfigError(
+                "preset", name, f"unknown preset; valid names: {', '.join(sorted(PRESETS))}"
+            ) from None
+        return factory()
 
     @classmethod
     def from_file(cls, path: str | Path) -> MonitorConfig:
@@ -225,3 +230,36 @@ class MonitorConfig(_Config):
             kind = type(data).__name__
             raise ConfigError("path", text, f"the config file must hold a JSON object, actual type: {kind}")
         return cls.model_validate(data)  # type: ignore[no-any-return]
+
+
+def _paper() -> MonitorConfig:
+    """The SPR paper: count window 4 and trajectory window 8 (exact), rewind for 3 queries."""
+    return MonitorConfig(
+        detectors=(
+            CountRegressionConfig(window=4, confirm=2, rise=1, drop=None),
+            TrajectoryStagnationConfig(window=8, tolerance=0.0),
+        ),
+        rewind=RewindConfig(steps=3),
+        combine="any",
+        parse="lenient",
+    )
+
+
+def _sprvla() -> MonitorConfig:
+    """The public SPR evaluation code: counts only (rise by 1 or collapse by 2, confirmed against
+    the 3rd and 4th newest readings), no stagnation check, unparseable queries skipped. Each field
+    is read on its own, as the public parser does: a flawed trajectory leaves the count readable."""
+    return MonitorConfig(
+        detectors=(
+            CountRegressionConfig(window=4, confirm=2, rise=1, drop=2, on_missing="skip"),
+            TrajectoryStagnationConfig(enabled=False),
+        ),
+        rewind=RewindConfig(steps=3, cooldown=0, max_rewinds=None),
+        combine="any",
+        parse="lenient",
+    )
+
+
+PRESETS: Final[dict[str, Callable[[], MonitorConfig]]] = {"paper": _paper, "sprvla": _sprvla}
+"""Preset name -> factory. ``paper`` follows the method as published; ``sprvla`` reproduces the
+released evaluation loop's rules exactly."""

@@ -105,6 +105,15 @@ class Decision(NamedTuple):
         )
 
 
+class _Watch(NamedTuple):
+    """What watching one normal query gave: the anomaly, and whether it started a recovery."""
+
+    anomaly: Anomaly | None = None
+    started: bool = False
+    suppressed: str | None = None
+    recovery: tuple[tuple[float, ...], ...] | None = None
+
+
 def build_detector(config: MonitorConfig) -> AnyOf | AllOf:
     """The detector a config describes: each of ``config.detectors`` built, combined by ``combine``."""
     children = tuple(entry.build() for entry in config.detectors)
@@ -235,47 +244,52 @@ class ProgressMonitor:
         # Nothing above changed any state; from here on nothing raises (a custom detector aside,
         # which raises before the step counter moves).
         step = self._step
-        anomaly = None
-        started = ended = False
-        suppressed = None
-        recovery = None
         if scheduler.active:
             # An answer given under the rewind instruction is not recorded.
             ended = scheduler.advance()
+            outcome = _Watch()
         else:
-            anomaly = self.detector.update(step, plan)
-            if replay is not None:
-                replay.record(executed)
-            if anomaly is not None:
-                suppressed = "disabled" if not self.config.rewind.enabled else scheduler.blocked_by()
-                if suppressed is None:
-                    started = True
-                    self.detector.reset()
-                    if replay is not None:
-                        recovery = replay.recovery_actions()
-                        replay.reset()
-                        scheduler.start(0)
-                    else:
-                        scheduler.start()
-            if not started:
-                scheduler.advance()
+            ended = False
+            outcome = self._watch(step, plan, executed)
         self._step = step + 1
         decision = Decision(
-            step,
-            scheduler.instruction,
-            scheduler.active,
-            anomaly,
-            started,
-            ended,
-            scheduler.remaining,
-            suppressed,
-            None if plan is None else plan.count,
-            error,
-            recovery,
-            plan,
+            step=step,
+            instruction=scheduler.instruction,
+            rewinding=scheduler.active,
+            anomaly=outcome.anomaly,
+            rewind_started=outcome.started,
+            rewind_ended=ended,
+            rewind_remaining=scheduler.remaining,
+            suppressed=outcome.suppressed,
+            subtask_count=None if plan is None else plan.count,
+            parse_error=error,
+            recovery_actions=outcome.recovery,
+            plan=plan,
         )
         self._decisions.append(decision)
         return decision
+
+    def _watch(self, step: int, plan: Plan | None, executed: tuple[tuple[float, ...], ...]) -> _Watch:
+        """Record a normal query's reading; on an anomaly start the recovery, unless it is blocked."""
+        scheduler, replay = self.scheduler, self.replay
+        anomaly = self.detector.update(step, plan)
+        if replay is not None:
+            replay.record(executed)
+        if anomaly is None:
+            scheduler.advance()
+            return _Watch()
+        suppressed = "disabled" if not self.config.rewind.enabled else scheduler.blocked_by()
+        if suppressed is not None:
+            scheduler.advance()
+            return _Watch(anomaly, suppressed=suppressed)
+        self.detector.reset()
+        if replay is None:
+            scheduler.start()
+            return _Watch(anomaly, started=True)
+        recovery = replay.recovery_actions()
+        replay.reset()
+        scheduler.start_replay()
+        return _Watch(anomaly, started=True, recovery=recovery)
 
     @property
     def decisions(self) -> tuple[Decision, ...]:

@@ -17,7 +17,9 @@ class RewindScheduler:
     """Swaps the task instruction for the rewind instruction for ``steps`` model queries.
 
     The scheduler is driven once per model query, *after* the query's answer was read:
-    :meth:`start` on an anomaly (if :meth:`can_start`), otherwise :meth:`advance`. The
+    :meth:`start` on an anomaly (if :meth:`can_start`), otherwise :meth:`advance`. A recovery that
+    changes no instruction (a reverse replay of the recent actions) is counted with
+    :meth:`start_replay` in place of :meth:`start`. The
     :attr:`instruction` is what the policy gets at the *next* query. A rewind started after query
     ``t`` puts the rewind instruction in force for queries ``t+1 .. t+steps``; the original
     instruction is back from query ``t+steps+1``.
@@ -118,14 +120,38 @@ class RewindScheduler:
         return self.blocked_by() is None
 
     def start(self, queries: int | None = None) -> None:
-        """Start a rewind lasting ``queries`` (default :attr:`steps`) model queries."""
+        """Start a rewind lasting ``queries`` (default :attr:`steps`) model queries.
+
+        Raises:
+            StateError: before :meth:`reset`, or when :meth:`blocked_by` names a reason.
+        """
+        self._begin(self.steps if queries is None else check_int("queries", queries, 0))
+
+    def start_replay(self) -> None:
+        """Count a recovery that changes no instruction (a reverse replay of the recent actions).
+
+        It counts against ``max_rewinds`` like a rewind and its cooldown starts at once; the
+        instruction stays the original one, so the next query is answered normally.
+
+        Raises:
+            StateError: before :meth:`reset`, or when :meth:`blocked_by` names a reason.
+
+        Example:
+            >>> s = RewindScheduler(cooldown=1, max_rewinds=2)
+            >>> s.reset("lift the cube")
+            >>> s.start_replay(); [s.active, s.rewinds, s.blocked_by(), s.instruction]
+            [False, 1, 'cooldown', 'lift the cube']
+        """
+        self._begin(0)
+
+    def _begin(self, queries: int) -> None:
         reason = self.blocked_by()
         if reason is not None:
             raise StateError(f"cannot start a rewind now: {reason}")
         _ = self.original  # raises before reset()
-        self._remaining = self.steps if queries is None else check_int("queries", queries, 0)
+        self._remaining = queries
         self._rewinds += 1
-        if self._remaining == 0:
+        if queries == 0:
             self._cooldown_left = self.cooldown
 
     def advance(self) -> bool:

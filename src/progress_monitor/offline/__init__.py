@@ -18,7 +18,13 @@ from progress_monitor.offline._calibrate import (
     has_rewinds,
     split_of,
 )
-from progress_monitor.offline._logs import (
+from progress_monitor.offline._logs import detect_format, expand_sources, iter_episodes, recorded_rewinds
+from progress_monitor.offline._metrics import DetectionMetrics, MetricsAccumulator, markdown_table
+from progress_monitor.offline._plots import plot_timeline
+from progress_monitor.offline._progress import Progress
+from progress_monitor.offline._replay import EpisodeReplay, Firing, read_plan, replay, replay_episode
+from progress_monitor.offline._report import ReplayReport, firing_lines
+from progress_monitor.offline._schema import (
     ROLLOUT_FORMAT,
     ROLLOUT_VERSION,
     SPR_FRAME_FIELDS,
@@ -27,18 +33,9 @@ from progress_monitor.offline._logs import (
     LogFormatError,
     PartialRecordError,
     QueryRecord,
-    detect_format,
-    expand_sources,
-    iter_episodes,
-    recorded_rewinds,
     spr_frame_plan,
     spr_frame_reading,
 )
-from progress_monitor.offline._metrics import DetectionMetrics, MetricsAccumulator, markdown_table
-from progress_monitor.offline._plots import plot_timeline
-from progress_monitor.offline._progress import Progress
-from progress_monitor.offline._replay import EpisodeReplay, Firing, read_plan, replay, replay_episode
-from progress_monitor.offline._report import ReplayReport, firing_lines
 from progress_monitor.offline._synthetic import synthetic_episode, synthetic_episodes, write_synthetic_log
 from progress_monitor.offline._writer import RolloutLogWriter
 

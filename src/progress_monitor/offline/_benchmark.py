@@ -24,8 +24,8 @@ from progress_monitor._config import MonitorConfig
 from progress_monitor.detectors._registry import detector_type
 from progress_monitor.detectors._spec import DetectorConfig
 from progress_monitor.offline._calibrate import CalibrationGrid, calibrate, has_rewinds
-from progress_monitor.offline._logs import Episode
 from progress_monitor.offline._replay import replay_episode
+from progress_monitor.offline._schema import Episode
 
 __all__ = [
     "BASELINES",

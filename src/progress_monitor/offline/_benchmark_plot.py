@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from progress_monitor._extras import install_hint
 from progress_monitor.atomic import atomic_path
-from progress_monitor.offline._benchmark import DetectionBenchmark, DetectionRow
+
+if TYPE_CHECKING:  # annotations only: the benchmark imports this module when it draws
+    from progress_monitor.offline._benchmark import DetectionBenchmark, DetectionRow
 
 __all__ = ["plot_benchmark"]
 

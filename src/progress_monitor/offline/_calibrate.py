@@ -171,7 +171,7 @@ def calibrate(
 
     Example:
         >>> from progress_monitor import Plan
-        >>> from progress_monitor.offline._logs import Episode, QueryRecord
+        >>> from progress_monitor.offline import Episode, QueryRecord
         >>> def ep(i, counts, ok):
         ...     qs = tuple(QueryRecord(q, None, None, None, Plan(count=c), None, False)
         ...                for q, c in enumerate(counts))

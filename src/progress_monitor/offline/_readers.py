@@ -10,7 +10,7 @@ from typing import Any
 
 from progress_monitor._errors import PlanError
 from progress_monitor._plan import Plan
-from progress_monitor.offline._logs import (
+from progress_monitor.offline._schema import (
     ROLLOUT_FORMAT,
     ROLLOUT_VERSION,
     Episode,

@@ -144,7 +144,7 @@ def replay_episode(
 
     Example:
         >>> from progress_monitor import MonitorConfig, Plan
-        >>> from progress_monitor.offline._logs import Episode, QueryRecord
+        >>> from progress_monitor.offline import Episode, QueryRecord
         >>> qs = tuple(QueryRecord(i, None, None, None, Plan(count=c), None, False)
         ...            for i, c in enumerate([2, 3, 3, 1]))
         >>> ep = Episode("ep0", "-", "rollout", "task", False, None, qs)

@@ -28,7 +28,8 @@ from pathlib import Path
 from typing import Any, Final
 
 from progress_monitor._rewind import REWIND_INSTRUCTION
-from progress_monitor.offline._logs import (
+from progress_monitor.offline._readers import _json_line, _json_lines, _missing, _text
+from progress_monitor.offline._schema import (
     _SPR_REQUIRED,
     Episode,
     LogFormatError,
@@ -36,7 +37,6 @@ from progress_monitor.offline._logs import (
     QueryRecord,
     spr_frame_reading,
 )
-from progress_monitor.offline._readers import _json_line, _json_lines, _missing, _text
 
 __all__ = ["SprReadState", "read_spr"]
 

@@ -22,7 +22,7 @@ from typing import Any
 
 from progress_monitor._formatter import format_plan
 from progress_monitor._plan import Plan, Point, Subtask
-from progress_monitor.offline._logs import Episode, QueryRecord
+from progress_monitor.offline._schema import Episode, QueryRecord
 from progress_monitor.offline._writer import RolloutLogWriter
 
 __all__ = ["synthetic_episode", "synthetic_episodes", "write_synthetic_log"]

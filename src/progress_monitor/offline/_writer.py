@@ -17,7 +17,7 @@ from progress_monitor._errors import StateError
 from progress_monitor._monitor import Decision
 from progress_monitor._plan import Plan
 from progress_monitor.atomic import temp_path
-from progress_monitor.offline._logs import ROLLOUT_FORMAT, ROLLOUT_VERSION
+from progress_monitor.offline._schema import ROLLOUT_FORMAT, ROLLOUT_VERSION
 
 __all__ = ["RolloutLogWriter"]
 
