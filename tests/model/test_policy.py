@@ -11,14 +11,17 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
-from progress_monitor import ProgressMonitor, parse_plan
+from progress_monitor import ActionDecoder, ProgressMonitor, parse_plan
+from progress_monitor.testing import plans
 from spr_reference.model.cli import add_train_parser, run_train
 from spr_reference.model.data import Sample
 from spr_reference.model.errors import CheckpointError
-from spr_reference.model.policy import SPRPolicy
+from spr_reference.model.policy import SPRPolicy, read_answer
 from spr_reference.model.records import load_samples
-from spr_reference.model.tokenizer import token_to_bin
+from spr_reference.model.tokenizer import SPRTokenizer, token_to_bin
 
 from ._helpers import TINY
 
@@ -29,8 +32,6 @@ def test_policy_returns_text_plan_and_unnormalised_actions(trained: Path, sample
     out = policy(obs, samples[0].instruction)
     assert out.actions.shape == (TINY.answer.chunk, 7)
     assert out.answer is out.plan
-    from progress_monitor import ActionDecoder
-
     stats = policy.checkpoint.stats
     decoder = ActionDecoder(token_to_bin=token_to_bin, q01=stats.q01, q99=stats.q99, mask=stats.mask)
     assert parse_plan(out.text, action_decoder=decoder) == out.plan
@@ -128,3 +129,38 @@ def test_every_listed_shipped_checkpoint_exists_with_its_variant() -> None:
     folder = pretrained_path("lift").parent
     listed = {pretrained_path(t, v).name for t, vs in PRETRAINED.items() for v in vs}
     assert {p.name for p in folder.glob("*.safetensors")} == listed
+
+
+def test_the_policy_reads_its_ids_once_and_its_text_is_their_rendering(
+    trained: Path, samples: list[Sample]
+) -> None:
+    policy = SPRPolicy.from_checkpoint(trained, threads=1)
+    for sample in samples[:4]:
+        out = policy(sample.image, sample.instruction)
+        assert out.text == policy.tokenizer.decode(out.ids)  # the model's own decoded text
+        again = parse_plan(out.text, strict=True, action_decoder=policy.decoder)
+        assert out.plan == again and out.plan.actions == again.actions  # the same floats, bit for bit
+        assert np.array_equal(out.actions, np.asarray(again.actions, dtype=np.float64))
+
+
+_DECODER = ActionDecoder(
+    token_to_bin=token_to_bin, q01=(-0.5,) * 7, q99=(0.5,) * 7, mask=(True,) * 6 + (False,)
+)
+
+
+@settings(max_examples=150)
+@given(
+    plans(),
+    st.none() | st.lists(st.lists(st.integers(0, 254), min_size=7, max_size=7), min_size=1, max_size=8),
+    st.none() | st.floats(0.0, 1.0),
+)
+def test_read_answer_equals_parsing_the_rendered_text(plan, bins, confidence) -> None:
+    tokenizer = SPRTokenizer()
+    ids = tokenizer.encode_plan(plan, bins)
+    text, read = read_answer(tokenizer, _DECODER, ids, confidence)
+    assert text == tokenizer.decode(ids)
+    assume(text)  # an answer of no field renders as "", which a strict parse refuses
+    parsed = parse_plan(text, strict=True, action_decoder=_DECODER)
+    assert read == parsed and read.actions == parsed.actions
+    assert read.count_confidence == confidence
+    assert read.actions == (None if bins is None else tuple(_DECODER.decode_bins(row) for row in bins))

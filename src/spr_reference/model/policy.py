@@ -1,15 +1,20 @@
 """Inference: a trained checkpoint as a policy of the harness runner.
 
 ``SPRPolicy(observation, instruction)`` encodes the image(s) and instruction, decodes a
-constrained answer, and returns an :class:`SPROutput`: the canonical text, the parsed
+constrained answer, and returns an :class:`SPROutput`: the model's text, its
 :class:`~progress_monitor.Plan` (its ``actions`` un-normalised with the dataset's q01/q99 by
-:class:`progress_monitor.ActionDecoder`) and the action chunk as a ``(K, 7)`` array. The runner
-reads ``answer`` (the plan: the text holds ``<ACT_k>`` tokens, which only a parser with this
-model's action decoder can read) and ``actions``.
+:class:`progress_monitor.ActionDecoder`) and the action chunk as a ``(K, 7)`` array.
+
+The answer travels once (:func:`read_answer`): the decoded ids are read into the plan and the
+action bins one time; the text is the rendering of those same ids (``SPRTokenizer.decode``), and
+is not parsed back: ``parse_plan(text, action_decoder=...)`` equals the plan (tested). The runner
+hands ``answer`` (the plan, which carries the count's probability the text cannot hold) to the
+monitor, whose reading (``Decision.plan``) is logged beside ``text``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -18,7 +23,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from progress_monitor import ActionDecoder, Plan, parse_plan
+from progress_monitor import ActionDecoder, Plan
 from spr_reference.model.checkpoint import Checkpoint, load_checkpoint
 from spr_reference.model.checkpoint_files import checkpoint_filename
 from spr_reference.model.decoding import decode_answer
@@ -26,7 +31,7 @@ from spr_reference.model.grammar import Grammar
 from spr_reference.model.network import resize_uint8
 from spr_reference.model.tokenizer import SPRTokenizer, token_to_bin
 
-__all__ = ["PRETRAINED", "SPROutput", "SPRPolicy", "pretrained_path"]
+__all__ = ["PRETRAINED", "SPROutput", "SPRPolicy", "pretrained_path", "read_answer"]
 
 PRETRAINED: dict[str, tuple[str, ...]] = {
     "lift": ("full", "baseline", "no_rewind"),
@@ -59,8 +64,8 @@ class SPROutput:
     """One query's result.
 
     Attributes:
-        text: the canonical answer text (actions as ``<ACT_k>`` tokens).
-        plan: the parsed plan, with continuous actions and ``count_confidence``: the softmax
+        text: the model's answer text: its ids rendered (actions as ``<ACT_k>`` tokens).
+        plan: the plan read from the ids, with continuous actions and ``count_confidence``: the softmax
             probability the model gave its count token (``None`` for a model without a count).
         actions: the action chunk ``(K, 7)`` (zeros ``(0, 7)`` for a model without actions).
         ids: the answer token ids.
@@ -73,8 +78,37 @@ class SPROutput:
 
     @property
     def answer(self) -> Plan:
-        """What the harness runner and the monitor read: the parsed plan."""
+        """What the harness runner gives the monitor: the plan."""
         return self.plan
+
+
+def read_answer(
+    tokenizer: SPRTokenizer,
+    decoder: ActionDecoder,
+    ids: Sequence[int],
+    count_confidence: float | None = None,
+) -> tuple[str, Plan]:
+    """The text and the plan of one decoded id sequence, read once.
+
+    The ids are read (``SPRTokenizer.decode_answer``) into the plan and the action bins; the bins
+    become actions through ``decoder`` (what :func:`~progress_monitor.parse_plan` does with the
+    ``<ACT_k>`` tokens of the text); the text is those ids rendered. Nothing is formatted and
+    parsed back.
+
+    Args:
+        tokenizer: the model's tokenizer.
+        decoder: the action decoder (bins -> un-normalised actions).
+        ids: the answer ids (``<bos>`` optional; reading stops at ``<eos>``).
+        count_confidence: the probability the model gave its count token, kept on the plan.
+
+    Raises:
+        TokenizerError: the ids are not a well-formed answer.
+        PlanError: an action row does not fit ``decoder`` (its length is not q01's).
+    """
+    answer = tokenizer.decode_answer(ids)
+    actions = None if answer.bins is None else tuple(decoder.decode_bins(row) for row in answer.bins)
+    plan = replace(answer.plan, actions=actions, count_confidence=count_confidence)
+    return answer.text, plan
 
 
 class SPRPolicy:
@@ -151,9 +185,6 @@ class SPRPolicy:
             wrist = self._image(wrist_image)
         instr = torch.tensor([self.tokenizer.text_ids(instruction) or [0]])
         ids, count_probability = decode_answer(self.net, self.grammar, self._image(image), instr, wrist)
-        text = self.tokenizer.decode(ids)
-        plan = parse_plan(text, strict=True, action_decoder=self.decoder)
-        if count_probability is not None:
-            plan = replace(plan, count_confidence=count_probability)
+        text, plan = read_answer(self.tokenizer, self.decoder, ids, count_probability)
         actions = np.asarray(plan.actions if plan.actions else np.zeros((0, 7)), dtype=np.float64)
         return SPROutput(text, plan, actions, tuple(ids))
