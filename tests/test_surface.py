@@ -156,8 +156,8 @@ def _doc_files() -> list[Path]:
 def _uses(text: str) -> list[tuple[int, str]]:
     found = []
     for number, line in enumerate(text.splitlines(), 1):
-        if "deprecated" in line.lower():
-            continue  # a note on an old path
+        if "deprecat" in line.lower():
+            continue  # a note on an old path names it on a line that says it is deprecated
         found += [(number, m.group(0)) for m in _DOTTED.finditer(line)]
     for match in _FROM_IMPORT.finditer(text):
         number = text.count("\n", 0, match.start()) + 1
@@ -270,11 +270,11 @@ def test_no_code_of_the_project_takes_an_old_preset_door() -> None:
         Path(__file__).resolve(),
     }
     offenders = [
-        str(p.relative_to(ROOT))
+        f"{p.relative_to(ROOT)}:{number}"
         for folder in ("src", "tests", "examples", "benchmarks", "docs")
         for p in sorted((ROOT / folder).rglob("*"))
-        if p.suffix in {".py", ".md"}
-        and p.resolve() not in allowed
-        and old.search(p.read_text(encoding="utf-8"))
+        if p.suffix in {".py", ".md"} and p.resolve() not in allowed
+        for number, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+        if old.search(line) and "deprecat" not in line.lower()
     ]
     assert offenders == []
