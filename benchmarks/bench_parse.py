@@ -32,9 +32,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from progress_monitor._formatter import format_plan
-from progress_monitor._parser import parse_plan
-from progress_monitor._plan import Plan, Point, Subtask
+from progress_monitor import Plan, Point, Subtask, format_plan, parse_plan
 
 _NAIVE_COUNT = re.compile(r"The number of subtasks is (\d+)")
 _NAIVE_GOALS = re.compile(r"The subtask goals are: ([^.]*)\.")

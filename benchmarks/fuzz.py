@@ -34,9 +34,17 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from progress_monitor import MonitorConfig, Plan, PlanParseError, Point, ProgressMonitor, Subtask, format_plan
+from progress_monitor import (
+    MonitorConfig,
+    Plan,
+    PlanParseError,
+    Point,
+    ProgressMonitor,
+    Subtask,
+    description_problem,
+    format_plan,
+)
 from progress_monitor import parse_plan as parse
-from progress_monitor._plan import description_problem
 from progress_monitor.cli import main as cli
 from progress_monitor.offline import RolloutLogWriter, iter_episodes, replay
 

@@ -278,3 +278,25 @@ def test_no_code_of_the_project_takes_an_old_preset_door() -> None:
         if old.search(line) and "deprecat" not in line.lower()
     ]
     assert offenders == []
+
+
+# ---- one lazy-export helper -------------------------------------------------------------------
+
+
+def test_every_lazy_package_uses_the_one_lazy_export_helper() -> None:
+    """A module ``__getattr__`` comes from ``lazy_exports`` or ``alias_module``; the only one written
+    out wraps the helper (the model package checks for torch first)."""
+    written, assigned = [], set()
+    for path in sorted((ROOT / "src").rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in tree.body:
+            if isinstance(node, ast.FunctionDef) and node.name == "__getattr__":
+                written.append(str(path.relative_to(ROOT)))
+            elif isinstance(node, ast.Assign) and isinstance(node.value, ast.Call):
+                targets = [n.id for t in node.targets for n in ast.walk(t) if isinstance(n, ast.Name)]
+                if "__getattr__" in targets and isinstance(node.value.func, ast.Name):
+                    assigned.add(node.value.func.id)
+    assert written == ["src/spr_reference/model/__init__.py"]
+    assert assigned == {"lazy_exports", "alias_module"}
+    source = (ROOT / "src/spr_reference/model/__init__.py").read_text(encoding="utf-8")
+    assert "lazy_exports(__name__, _HOME, globals())" in source

@@ -13,8 +13,7 @@ with a :class:`~progress_monitor.QueryInfo` (episode id, query index, env step..
 
 from __future__ import annotations
 
-from typing import Any
-
+from progress_monitor._lazy import lazy_exports
 from progress_monitor.adapters._lerobot import MonitoredLeRobotPolicy
 from progress_monitor.adapters._monitored_policy import AnswerReader, MonitoredPolicy, read_answer
 
@@ -28,13 +27,8 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name == "ProgressMonitorWrapper":
-        from progress_monitor.adapters._gym_wrapper import ProgressMonitorWrapper
-
-        return ProgressMonitorWrapper
-    if name == "ProgressMonitorVectorWrapper":
-        from progress_monitor.adapters._gym_vector import ProgressMonitorVectorWrapper
-
-        return ProgressMonitorVectorWrapper
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+_, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {"ProgressMonitorWrapper": "._gym_wrapper", "ProgressMonitorVectorWrapper": "._gym_vector"},
+    globals(),
+)

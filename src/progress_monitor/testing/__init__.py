@@ -33,8 +33,7 @@ load only when first used. Example test::
 
 from __future__ import annotations
 
-from typing import Any
-
+from progress_monitor._lazy import lazy_exports
 from progress_monitor.testing._properties import (
     ProgressBounds,
     PropertyViolation,
@@ -74,9 +73,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name in _STRATEGIES:
-        from progress_monitor.testing import _strategies as strategies
-
-        return getattr(strategies, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+_, __getattr__, __dir__ = lazy_exports(__name__, dict.fromkeys(_STRATEGIES, "._strategies"), globals())

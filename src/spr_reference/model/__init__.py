@@ -11,8 +11,9 @@ costs nothing until one is used::
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
+
+from spr_reference._lazy import lazy_exports
 
 __all__ = [
     "AnswerSpec",
@@ -55,11 +56,11 @@ _HOME = {
 }
 
 
+_, _resolve, __dir__ = lazy_exports(__name__, _HOME, globals())
+
+
 def __getattr__(name: str) -> Any:
-    module = _HOME.get(name)
-    if module is None:
-        raise AttributeError(f"module 'spr_reference.model' has no attribute {name!r}")
-    if module not in ("errors",):
+    if _HOME.get(name, "errors") != "errors":
         try:
             import safetensors  # noqa: F401
             import torch  # noqa: F401
@@ -68,4 +69,4 @@ def __getattr__(name: str) -> Any:
                 "spr_reference.model needs torch and safetensors: "
                 "pip install torch==2.13.0 safetensors (CPU build; install torch first)"
             ) from None
-    return getattr(importlib.import_module(f"spr_reference.model.{module}"), name)
+    return _resolve(name)
