@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from progress_monitor import Point
+from spr_reference.sim.frames import render_raw
 
 __all__ = [
     "GRID_SIZE",
@@ -90,12 +91,7 @@ def render_with_depth(
     """
     side = size or env.config.image_size
     sim = env.sim
-    context = getattr(sim, "_render_context_offscreen", None)
-    if context is not None:
-        # As in SimEnv.render: with several envs in one process, another env's GL context may be
-        # current (robosuite 1.4 makes a context current only when it is created).
-        context.gl_ctx.make_current()
-    rgb, zbuffer = sim.render(camera_name=camera or env.config.camera, width=side, height=side, depth=True)
+    rgb, zbuffer = render_raw(sim, camera or env.config.camera, side, side, depth=True)
     return to_policy_image(rgb), to_policy_image(depth_to_metres(sim, zbuffer))
 
 

@@ -34,6 +34,7 @@ from spr_reference.sim.build import (
     robosuite_sample_state,
 )
 from spr_reference.sim.camera import CameraModel, ProjectedPoint, free_render_context, to_policy_image
+from spr_reference.sim.frames import render_raw
 from spr_reference.sim.model_edits import ModelEdits
 from spr_reference.sim.observation import EnvConfig, Goal, ObjectPose, Observation
 from spr_reference.sim.perturbations import Distractor, PerturbationSet
@@ -332,13 +333,8 @@ class SimEnv(SceneQueries):
     def render(self, camera: str | None = None, size: int | None = None) -> NDArray[np.uint8]:
         """Render ``camera`` (default: the policy camera) in policy orientation, untransformed."""
         side = size or self.config.image_size
-        context = getattr(self.sim, "_render_context_offscreen", None)
-        if context is not None:
-            # Several envs in one process each own a GL context; robosuite 1.4 makes a context
-            # current only when it is created, so another env's context may be current.
-            context.gl_ctx.make_current()
-        raw = self.sim.render(camera_name=camera or self.config.camera, width=side, height=side)
-        return to_policy_image(raw)
+        # In this env's own GL context, geoms outside the view left out (bit-identical pixels).
+        return to_policy_image(render_raw(self.sim, camera or self.config.camera, side, side))
 
     def camera_model(self, camera: str | None = None) -> CameraModel:
         """The pinhole model of ``camera`` (default: the policy camera) at the current state."""
