@@ -2,9 +2,11 @@
 
 Each yields one record per job as jobs finish, in any order. The process pool uses the ``spawn``
 start method (a fresh interpreter per worker, so no MuJoCo/EGL state is inherited) and sets
-``MUJOCO_GL=egl`` in each worker before anything imports robosuite; every worker keeps its own
-simulators and policies cached across jobs. A worker that dies (segfault, out of memory) turns
-its in-flight jobs into ``crashed`` records; the pool is rebuilt for the rest. Workers die with
+:data:`WORKER_ENV` in each worker before anything imports robosuite; every worker keeps its own
+simulators and policies cached across jobs, and each job goes to a worker that has its task's
+simulator cached where one does (:func:`_pick`), so workers rarely rebuild a scene. A worker
+that dies (segfault, out of memory) turns its in-flight jobs into ``crashed`` records; a new
+worker takes its place for the rest. Workers die with
 their parent: killing ``spr eval`` (even with ``kill -9``) stops them, so no orphan keeps running
 queued episodes into ``--out`` (Linux: ``PR_SET_PDEATHSIG``; elsewhere a thread that watches the
 parent). The multiprocessing resource tracker exits once the parent and the workers are gone.
@@ -21,6 +23,7 @@ import signal
 import sys
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -28,9 +31,9 @@ from multiprocessing import get_context
 from typing import Any, Final
 
 from progress_monitor import install_hint
-from spr_reference.eval.episode import EpisodeJob, run_job
+from spr_reference.eval.episode import _MAX_ENVS, EpisodeJob, run_job
 
-__all__ = ["BACKENDS", "run_jobs"]
+__all__ = ["BACKENDS", "WORKER_ENV", "run_jobs"]
 
 BACKENDS: Final = ("serial", "process", "ray")
 _NEEDS_RAY: Final = f"the ray backend needs ray: {install_hint('ray')}  (or pip install 'ray>=2.9')"
@@ -64,10 +67,16 @@ def die_with_parent(parent: int) -> None:
         threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
+WORKER_ENV: Final = {"MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
+"""Set in every worker unless already set: EGL rendering, one OpenMP thread (the policy runs one
+torch thread). llvmpipe's rasteriser threads (``LP_NUM_THREADS``) are left at Mesa's default:
+the measurements in ``docs/performance.md`` did not show a setting that pays."""
+
+
 def _worker_init(parent: int) -> None:
     die_with_parent(parent)
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    for name, value in WORKER_ENV.items():
+        os.environ.setdefault(name, value)
 
 
 def _crashed(job: EpisodeJob, error: str) -> dict[str, Any]:
@@ -81,23 +90,72 @@ def _serial(jobs: Sequence[EpisodeJob]) -> Iterator[dict[str, Any]]:
         yield run_job(job)
 
 
+def _affinity(job: Any) -> Any:
+    """What a worker caches for ``job`` (its simulator: the task), or ``None`` for plain jobs."""
+    return getattr(job, "task", None)
+
+
+def _pick(pending: list[Any], recent: OrderedDict[Any, None]) -> int:
+    """The index of the next job for a worker that last ran the tasks in ``recent``.
+
+    The earliest pending job of a task in ``recent`` (its simulator is cached there), looking no
+    further than the episode after the earliest pending one (jobs come episode-major, so an
+    interrupted run still leaves every cell within one episode of the others); else the first.
+    """
+    first = getattr(pending[0], "episode", None)
+    if first is None or not recent:
+        return 0
+    for index, job in enumerate(pending):
+        if getattr(job, "episode", first) > first + 1:
+            break
+        if _affinity(job) in recent:
+            return index
+    return 0
+
+
+class _Worker:
+    """One worker process (a pool of one) and the tasks it ran last, newest last (its env cache)."""
+
+    def __init__(self) -> None:
+        self.pool: ProcessPoolExecutor | None = None
+        self.futures: dict[Future[dict[str, Any]], Any] = {}
+        self.recent: OrderedDict[Any, None] = OrderedDict()
+
+    def submit(self, fn: Callable[[Any], dict[str, Any]], job: Any) -> None:
+        if self.pool is None:
+            self.pool = ProcessPoolExecutor(
+                1, mp_context=get_context("spawn"), initializer=_worker_init, initargs=(os.getpid(),)
+            )
+        key = _affinity(job)
+        if key is not None:
+            self.recent[key] = None
+            self.recent.move_to_end(key)
+            while len(self.recent) > _MAX_ENVS:
+                self.recent.popitem(last=False)
+        self.futures[self.pool.submit(fn, job)] = job
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+        self.pool = None
+        self.recent.clear()
+
+
 def _process(
-    jobs: Sequence[EpisodeJob], workers: int, fn: Callable[[EpisodeJob], dict[str, Any]] = run_job
+    jobs: Sequence[Any], workers: int, fn: Callable[[Any], dict[str, Any]] = run_job
 ) -> Iterator[dict[str, Any]]:
     pending = list(jobs)
-    while pending:
-        with ProcessPoolExecutor(
-            workers, mp_context=get_context("spawn"), initializer=_worker_init, initargs=(os.getpid(),)
-        ) as pool:
-            futures: dict[Future[dict[str, Any]], EpisodeJob] = {}
-            broken = False
-            while (pending or futures) and not broken:
-                while pending and len(futures) < 2 * workers:
-                    job = pending.pop(0)
-                    futures[pool.submit(fn, job)] = job
-                done, _ = wait(futures, return_when=FIRST_COMPLETED)
-                for future in done:
-                    job = futures.pop(future)
+    pool = [_Worker() for _ in range(workers)]
+    try:
+        while pending or any(w.futures for w in pool):
+            for worker in pool:
+                while pending and len(worker.futures) < 2:
+                    worker.submit(fn, pending.pop(_pick(pending, worker.recent)))
+            done, _ = wait([f for w in pool for f in w.futures], return_when=FIRST_COMPLETED)
+            for worker in pool:
+                broken = False
+                for future in [f for f in worker.futures if f in done]:
+                    job = worker.futures.pop(future)
                     try:
                         yield future.result()
                     except BrokenProcessPool:
@@ -105,9 +163,16 @@ def _process(
                         yield _crashed(job, "BrokenProcessPool: the worker process died during the episode")
                     except Exception as err:
                         yield _crashed(job, f"{type(err).__name__}: {err}")
-            if broken:
-                for job in futures.values():  # their worker pool is gone: record them, go on
-                    yield _crashed(job, "BrokenProcessPool: a worker process died while this job was queued")
+                if broken:  # that worker is gone: record its queued job, start a new one for the rest
+                    for job in worker.futures.values():
+                        yield _crashed(
+                            job, "BrokenProcessPool: a worker process died while this job was queued"
+                        )
+                    worker.futures.clear()
+                    worker.close()
+    finally:
+        for worker in pool:
+            worker.close()
 
 
 def _ray(jobs: Sequence[EpisodeJob], workers: int, address: str | None) -> Iterator[dict[str, Any]]:
@@ -117,11 +182,9 @@ def _ray(jobs: Sequence[EpisodeJob], workers: int, address: str | None) -> Itera
         raise ImportError(_NEEDS_RAY) from None
     if not ray.is_initialized():
         if address:
-            ray.init(address=address, runtime_env={"env_vars": {"MUJOCO_GL": "egl"}})
+            ray.init(address=address, runtime_env={"env_vars": dict(WORKER_ENV)})
         else:
-            ray.init(
-                num_cpus=workers, include_dashboard=False, runtime_env={"env_vars": {"MUJOCO_GL": "egl"}}
-            )
+            ray.init(num_cpus=workers, include_dashboard=False, runtime_env={"env_vars": dict(WORKER_ENV)})
     remote = ray.remote(num_cpus=1, max_retries=0)(run_job)
     refs = {remote.remote(job): job for job in jobs}
     while refs:

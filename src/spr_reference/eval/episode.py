@@ -25,7 +25,7 @@ __all__ = ["EpisodeJob", "episode_seed", "run_job", "write_episode_log"]
 
 _ENVS: OrderedDict[tuple[str, int, bool], Any] = OrderedDict()
 _MAX_ENVS = 3  # simulators kept per worker (a LIBERO scene holds a few hundred MB)
-_POLICIES: dict[tuple[str, str], Any] = {}
+_POLICIES: dict[str, Any] = {}  # checkpoint policies by file: stateless, shared by every task
 
 
 @dataclass(frozen=True)
@@ -87,10 +87,8 @@ def _env(task: str, image_size: int, wrist: bool = False) -> Any:
         # make_env builds every model under a fixed seed, so all workers see the same scene.
         _ENVS[key] = make_env(task, EnvConfig(image_size=image_size, wrist=wrist))
         while len(_ENVS) > _MAX_ENVS:
-            old_key, old_env = _ENVS.popitem(last=False)
+            _, old_env = _ENVS.popitem(last=False)
             old_env.close()
-            for policy_key in [k for k in _POLICIES if k[1] == old_key[0]]:
-                del _POLICIES[policy_key]
     _ENVS.move_to_end(key)
     return _ENVS[key]
 
@@ -202,10 +200,12 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         record["checkpoint_sha256"] = file_sha256(spec.model_key) if spec.checkpoint is not None else None
         env = _env(setup.task, job.image_size, _needs_wrist(spec.model_key))
         env.set_perturbations(setup.perturbations)
-        key = (spec.model_key, setup.task)
-        if key not in _POLICIES or spec.kind == "expert":
-            _POLICIES[key] = spec.build_policy(env)
-        policy = _POLICIES[key]
+        if spec.kind == "expert":  # an expert holds its env: built for each episode
+            policy = spec.build_policy(env)
+        else:
+            if spec.model_key not in _POLICIES:
+                _POLICIES[spec.model_key] = spec.build_policy(env)
+            policy = _POLICIES[spec.model_key]
         if job.init_states == "fresh":
             record["init_seed"] = FRESH_EVAL_SEED + job.episode
             init_state: Any = env.sample_init_state(record["init_seed"])
