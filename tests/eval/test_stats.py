@@ -116,3 +116,50 @@ def test_rewind_stats_without_pairs_say_so() -> None:
     (stats,) = rewind_stats([_rec("spr", "drop", 0, True, rewinds=1, recovered=True)])
     assert stats["paired"] == 0
     assert stats["unneeded_trigger_episodes"] is None
+
+
+A, B = "a" * 64, "b" * 64
+
+
+@pytest.mark.parametrize(
+    ("monitored", "unmonitored", "paired"),
+    [
+        # same bytes in two folders (a run with --checkpoints copies): paired by the hash
+        ({"model_key": "ckpt_v2/m.safetensors", "checkpoint_sha256": A},
+         {"model_key": "shipped/m.safetensors", "checkpoint_sha256": A}, True),
+        # same path, other bytes (the file was replaced between the runs): not the same policy
+        ({"model_key": "m.safetensors", "checkpoint_sha256": A},
+         {"model_key": "m.safetensors", "checkpoint_sha256": B}, False),
+        # other path and other bytes
+        ({"model_key": "x.safetensors", "checkpoint_sha256": A},
+         {"model_key": "y.safetensors", "checkpoint_sha256": B}, False),
+        # rows recorded before hashes were: the path decides
+        ({"model_key": "m.safetensors"}, {"model_key": "m.safetensors"}, True),
+        ({"model_key": "m.safetensors", "checkpoint_sha256": A}, {"model_key": "m.safetensors"}, True),
+        ({"model_key": "m.safetensors"}, {"model_key": "m.safetensors", "checkpoint_sha256": A}, True),
+        ({"model_key": "x.safetensors"}, {"model_key": "y.safetensors", "checkpoint_sha256": A}, False),
+        # the expert has no checkpoint (hash None): the path key "expert" pairs
+        ({"model_key": "expert", "checkpoint_sha256": None},
+         {"model_key": "expert", "checkpoint_sha256": None}, True),
+    ],
+)  # fmt: skip
+def test_rewind_stats_pair_by_checkpoint_bytes_else_by_path(
+    monitored: dict, unmonitored: dict, paired: bool
+) -> None:
+    records = [
+        _rec("spr", "drop", 0, True, rewinds=1, recovered=True, **monitored),
+        _rec("spr+no-monitor", "drop", 0, False, **unmonitored),
+    ]
+    (stats,) = rewind_stats(records)
+    assert stats["paired"] == int(paired)
+    assert stats["rescued"] == (1 if paired else None)
+
+
+def test_rewind_stats_prefer_the_pair_with_the_same_bytes() -> None:
+    records = [
+        _rec("spr", "drop", 0, True, rewinds=1, model_key="new/m.safetensors", checkpoint_sha256=A),
+        _rec("spr+no-monitor", "drop", 0, True, model_key="new/m.safetensors", checkpoint_sha256=B),
+        _rec("old+no-monitor", "drop", 0, False, model_key="old/m.safetensors", checkpoint_sha256=A),
+    ]
+    (stats,) = rewind_stats(records)
+    assert (stats["paired"], stats["rescued"], stats["unneeded_trigger_episodes"]) == (1, 1, 0)

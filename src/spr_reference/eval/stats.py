@@ -16,6 +16,9 @@ Definitions (also in ``docs/results.md``):
   succeeded; *rescued*: a monitored episode with a trigger that succeeded while its pair failed.
   Pairs need the unmonitored policy in the run (e.g. ``spr`` with ``no-rewind`` when no
   dedicated no-rewind checkpoint exists, or ``baseline`` with ``baseline+reverse-replay``).
+  "The same underlying policy" is the same checkpoint bytes (``checkpoint_sha256``) when both
+  rows record them, so copies of a checkpoint in another folder (``--checkpoints``) still pair
+  and two different files at one path never do; otherwise the same checkpoint path (``model_key``).
 
 Example:
     >>> lo, hi = wilson_interval(45, 50)
@@ -120,12 +123,36 @@ def success_curve(
     }
 
 
+class _Pairs:
+    """The unmonitored episodes, found by episode and by checkpoint bytes, else checkpoint path."""
+
+    def __init__(self, records: Iterable[dict[str, Any]]) -> None:
+        self.by_sha: dict[tuple[Any, ...], dict[str, Any]] = {}
+        self.by_path: dict[tuple[Any, ...], dict[str, Any]] = {}
+        for r in records:
+            if r.get("checkpoint_sha256"):
+                self.by_sha.setdefault((*self._episode(r), r["checkpoint_sha256"]), r)
+            self.by_path.setdefault((*self._episode(r), r["model_key"]), r)
+
+    @staticmethod
+    def _episode(r: dict[str, Any]) -> tuple[Any, ...]:
+        return r["task"], r["suite"], r["episode"]
+
+    def of(self, r: dict[str, Any]) -> dict[str, Any] | None:
+        """The unmonitored pair of monitored episode ``r``, or ``None``."""
+        sha = r.get("checkpoint_sha256")
+        if sha and (pair := self.by_sha.get((*self._episode(r), sha))) is not None:
+            return pair
+        pair = self.by_path.get((*self._episode(r), r["model_key"]))
+        if pair is not None and sha and pair.get("checkpoint_sha256"):
+            return None  # the same path held other bytes: not the same policy
+        return pair
+
+
 def rewind_stats(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per (suite, monitored policy): triggers per episode, recovered, unneeded, rescued (see module)."""
     ok = _ok(records)
-    unmonitored = {
-        (r["task"], r["suite"], r["episode"], r["model_key"]): r for r in ok if not r.get("monitored")
-    }
+    unmonitored = _Pairs(r for r in ok if not r.get("monitored"))
     cells: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
     for r in ok:
         if r.get("monitored"):
@@ -133,7 +160,7 @@ def rewind_stats(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for (suite, policy), rs in sorted(cells.items()):
         triggered = [r for r in rs if r["rewinds"] > 0]
-        pairs = [(r, unmonitored.get((r["task"], r["suite"], r["episode"], r["model_key"]))) for r in rs]
+        pairs = [(r, unmonitored.of(r)) for r in rs]
         paired = [(r, p) for r, p in pairs if p is not None]
         paired_triggered = [(r, p) for r, p in paired if r["rewinds"] > 0]
         out.append(
