@@ -179,3 +179,38 @@ def test_a_named_monitor_config_runs_and_is_recorded(tmp_path: Path) -> None:
         MonitorConfig.model_validate({k: v for k, v in record["monitor_config"].items() if k != "name"})
         == stall
     )
+
+
+def test_a_libero_pro_suite_uses_the_libero_model(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--suite libero-pro:lan`` runs ``libero_object_lan/i`` with the LIBERO-Object checkpoints."""
+    import shutil
+
+    from spr_reference.cli import main
+    from spr_reference.eval import episode
+    from spr_reference.eval.policies import default_checkpoint_dir
+
+    shipped = default_checkpoint_dir() / "libero_object-baseline.safetensors"
+    if not shipped.is_file():
+        pytest.skip("no shipped LIBERO-Object baseline checkpoint")
+    folder = tmp_path / "ckpt"
+    folder.mkdir()
+    shutil.copy(shipped, folder / shipped.name)  # the only file: nothing named after libero_object_lan
+    args = ["eval", "--tasks", "libero_object/2", "--suite", "nominal,libero-pro:lan",
+            "--policies", "baseline", "--episodes", "2", "--checkpoints", str(folder),
+            "--out", str(tmp_path / "r")]  # fmt: skip
+    assert main([*args, "--dry-run"]) == 0
+    assert capsys.readouterr().out.startswith("4 episodes in 2 cells\n")
+    jobs = plan_jobs(_config(tmp_path, tasks=["libero_object/2"], suites=["libero-pro:lan"],
+                             policies=["baseline"], checkpoints=str(folder)))  # fmt: skip
+    assert [(j.task, j.suite) for j in jobs] == [("libero_object/2", "libero-pro:lan")]
+
+    def stop(*args: object) -> None:
+        raise RuntimeError("stopped before the simulator")
+
+    monkeypatch.setattr(episode, "_env", stop)
+    record = run_job(jobs[0])  # the worker resolves the same checkpoint
+    assert record["error"] == "RuntimeError: stopped before the simulator"
+    assert record["resolved"] == "baseline checkpoint libero_object-baseline.safetensors, no monitor"
+    assert record["model_key"] == str(folder / shipped.name)

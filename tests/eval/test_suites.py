@@ -47,6 +47,23 @@ def test_libero_pro_suite_swaps_the_task() -> None:
         suite_setup("libero-pro:lan", "lift", episode=0, seed=0)
 
 
+@pytest.mark.parametrize(
+    ("suite", "task", "runs", "model"),
+    [
+        ("libero-pro:lan", "libero_object/3", "libero_object_lan/3", "libero_object/3"),
+        ("libero-pro:swap", "libero_spatial/0", "libero_spatial_swap/0", "libero_spatial/0"),
+        ("nominal", "libero_object/3", "libero_object/3", "libero_object/3"),
+        ("drop", "lift", "lift", "lift"),
+        ("camera", "libero_object/1", "libero_object/1", "libero_object/1"),
+    ],
+)
+def test_a_renamed_task_is_served_by_the_model_of_the_task_it_replaces(
+    suite: str, task: str, runs: str, model: str
+) -> None:
+    setup = suite_setup(suite, task, episode=0, seed=0)
+    assert (setup.task, setup.model_task) == (runs, model)
+
+
 def test_unknown_suite_lists_the_valid_ones() -> None:
     with pytest.raises(
         ValueError, match=re.escape("unknown suite 'fog'; valid suites: " + ", ".join(SUITES))

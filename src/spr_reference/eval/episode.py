@@ -192,7 +192,10 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
             config_name, config_json = job.monitor_config
             named[config_name] = MonitorConfig.model_validate_json(config_json)
             record["monitor_config"] = {"name": config_name, **json.loads(config_json)}
-        spec = resolve_policy(job.policy, setup.task, checkpoints=job.checkpoints, monitor_configs=named)
+        # a task a suite renamed (libero_object_lan/3) is played by its original's checkpoint
+        spec = resolve_policy(
+            job.policy, setup.model_task, checkpoints=job.checkpoints, monitor_configs=named
+        )
         record["resolved"] = spec.resolved
         record["model_key"] = spec.model_key
         record["monitored"] = spec.monitor_mode is not None

@@ -166,7 +166,8 @@ def plan_jobs(config: EvalConfig) -> list[EpisodeJob]:
     for task in expand_tasks(list(config.tasks)):
         for suite in config.suites:
             try:
-                setup_task = suite_setup(suite, task, episode=0, seed=0).task
+                setup = suite_setup(suite, task, episode=0, seed=0)
+                setup_task, model_task = setup.task, setup.model_task
                 spec = get_task(setup_task)
             except (SuiteNotApplicable, KeyError) as err:
                 config.skipped.append(f"{task} x {suite}: {err}")
@@ -174,18 +175,18 @@ def plan_jobs(config: EvalConfig) -> list[EpisodeJob]:
             limit = config.max_steps or round(spec.max_steps * config.steps_factor)
             for policy in config.policies:
                 try:
-                    spec = resolve_policy(
+                    spec = resolve_policy(  # a renamed task is served by its original's model
                         policy,
-                        setup_task,
+                        model_task,
                         checkpoints=config.checkpoints,
                         monitor_configs=config.monitor_configs,
                     )
                 except PolicyUnavailableError as err:
                     if not config.skip_unavailable:
                         raise
-                    if (policy, setup_task) not in unavailable:
-                        unavailable.add((policy, setup_task))
-                        config.skipped.append(f"{setup_task} x {policy} (every suite): {err}")
+                    if (policy, model_task) not in unavailable:
+                        unavailable.add((policy, model_task))
+                        config.skipped.append(f"{model_task} x {policy} (every suite): {err}")
                     continue
                 for episode in range(config.first_episode, config.first_episode + config.episodes):
                     jobs.append(

@@ -24,7 +24,9 @@ suite              harness specs (``spr_reference.sim.perturbations`` / ``faults
 
 LIBERO-PRO suites are tasks of their own: ``libero-pro:<kind>`` (``lan``, ``object``, ``swap``,
 ``task``, ``with_mug``...) replaces a LIBERO task ``<suite>/<i>`` by ``<suite>_<kind>/<i>``; it does
-not apply to ``lift``/``stack`` (those cells are reported as not applicable).
+not apply to ``lift``/``stack`` (those cells are reported as not applicable). The renamed task is
+still served by the model of the task it replaces (``SuiteSetup.model_task``: the LIBERO-Object
+model plays ``libero_object_lan/3``).
 
 Example:
     >>> suite_setup("camera", "lift", episode=0, seed=7).perturbations.items[0].kind
@@ -48,11 +50,24 @@ class SuiteNotApplicable(ValueError):
 
 @dataclass(frozen=True)
 class SuiteSetup:
-    """What one episode of a suite runs: the task (maybe a LIBERO-PRO variant), perturbations, faults."""
+    """What one episode of a suite runs: the task (maybe a LIBERO-PRO variant), perturbations, faults.
+
+    Attributes:
+        task: the task the simulator runs.
+        perturbations: a ``PerturbationSet`` or ``None``.
+        faults: the fault specs.
+        model_task: the task whose checkpoint serves the episode: the task asked for, before a
+            suite renamed it (``libero_object/3`` for ``libero_object_lan/3``).
+    """
 
     task: str
     perturbations: Any  # PerturbationSet | None
     faults: tuple[Any, ...]
+    model_task: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.model_task:
+            object.__setattr__(self, "model_task", self.task)
 
 
 def _perturb(factory: Callable[[], Any]) -> Callable[[int, int], tuple[Any, tuple[Any, ...]]]:
@@ -149,7 +164,7 @@ def suite_setup(suite: str, task: str, *, episode: int, seed: int) -> SuiteSetup
         base, sep, index = task.partition("/")
         if not sep:
             raise SuiteNotApplicable(f"suite {suite!r} applies to LIBERO tasks only, not to {task!r}")
-        return SuiteSetup(f"{base}_{kind}/{index}", None, ())
+        return SuiteSetup(f"{base}_{kind}/{index}", None, (), model_task=task)
     perturbations, faults = _sim_specs()[suite](episode, seed)
     return SuiteSetup(task, perturbations, faults)
 
