@@ -62,7 +62,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time the names load
     )
     from progress_monitor._recorder import Reading, StateRecorder
     from progress_monitor._recovery import GripperReplay, ReverseReplay
-    from progress_monitor._rewind import REWIND_INSTRUCTION, RewindScheduler
+    from progress_monitor._rewind import REWIND_INSTRUCTION, ReturnHome, RewindScheduler
     from progress_monitor.adapters import MonitoredLeRobotPolicy, MonitoredPolicy
     from progress_monitor.detectors import (
         DETECTORS,
@@ -132,6 +132,7 @@ __all__ = [
     "ProgressStallConfig",
     "QueryInfo",
     "Reading",
+    "ReturnHome",
     "ReverseReplay",
     "RewindConfig",
     "RewindScheduler",
@@ -201,6 +202,7 @@ _HOMES: Final = {
     "Reading": "progress_monitor._recorder",
     "ReverseReplay": "progress_monitor._recovery",
     "RewindConfig": "progress_monitor._config",
+    "ReturnHome": "progress_monitor._rewind",
     "RewindScheduler": "progress_monitor._rewind",
     "RolloutLogWriter": "progress_monitor.offline",
     "StateError": "progress_monitor._errors",

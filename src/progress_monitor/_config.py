@@ -40,6 +40,15 @@ class RewindConfig(_Config):
     ``mode="instruction"`` swaps the instruction for ``instruction`` during ``steps`` queries (SPR).
     ``mode="reverse_replay"`` hands back the recent actions reversed and negated instead
     (:class:`~progress_monitor.ReverseReplay`), for policies never trained to rewind.
+
+    ``until`` says when an instruction rewind ends: ``"steps"`` (the paper) after exactly ``steps``
+    queries; ``"home"`` at the first answer under the rewind instruction whose planned trajectory
+    starts within ``home_radius`` pixels of where the episode's first planned trajectory started
+    (:class:`~progress_monitor.ReturnHome`), and after ``steps`` queries at the latest.
+
+    Example:
+        >>> RewindConfig(until="home", steps=8).home_radius
+        12.0
     """
 
     enabled: bool = True
@@ -50,6 +59,17 @@ class RewindConfig(_Config):
     max_rewinds: int | None = Field(None, ge=0, description="rewinds per episode; None = no limit")
     replay_horizon: int = Field(24, ge=1, description="actions undone by reverse_replay")
     replay_gripper: GripperReplay = "hold"
+    until: Literal["steps", "home"] = Field(
+        "steps", description="steps: a rewind lasts exactly steps queries; home: until back home (<= steps)"
+    )
+    home_radius: float = Field(12.0, gt=0, allow_inf_nan=False, description="pixels that count as home")
+
+    @model_validator(mode="after")
+    def _until_needs_instruction(self) -> RewindConfig:
+        if self.until != "steps" and self.mode != "instruction":
+            why = "needs mode='instruction' (a reverse replay has no rewind queries)"
+            raise ConfigError("rewind.until", self.until, why)
+        return self
 
     @field_validator("instruction")
     @classmethod

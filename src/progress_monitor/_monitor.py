@@ -12,7 +12,7 @@ from progress_monitor._errors import ConfigError, StateError
 from progress_monitor._parser import parse_for_monitor
 from progress_monitor._plan import Plan
 from progress_monitor._recovery import ReverseReplay
-from progress_monitor._rewind import RewindScheduler
+from progress_monitor._rewind import ReturnHome, RewindScheduler
 from progress_monitor.detectors import AllOf, Anomaly, AnyOf, Detector
 
 __all__ = ["Decision", "ProgressMonitor", "build_detector"]
@@ -160,6 +160,7 @@ class ProgressMonitor:
         self.replay = (
             ReverseReplay(r.replay_horizon, gripper=r.replay_gripper) if r.mode == "reverse_replay" else None
         )
+        self.home = ReturnHome(r.home_radius) if r.until == "home" else None
         self._strict = self.config.parse == "strict"
         self._started = False
         self._step = 0
@@ -182,6 +183,8 @@ class ProgressMonitor:
         self.detector.reset()
         if self.replay is not None:
             self.replay.reset()
+        if self.home is not None:
+            self.home.reset()
         self._started = True
         self._step = 0
         self._decisions = []
@@ -245,10 +248,14 @@ class ProgressMonitor:
         # which raises before the step counter moves).
         step = self._step
         if scheduler.active:
-            # An answer given under the rewind instruction is not recorded.
-            ended = scheduler.advance()
+            # An answer given under the rewind instruction is not recorded; with until="home" it
+            # ends the rewind once its trajectory starts back home.
+            home = self.home
+            ended = scheduler.stop() if home is not None and home.reached(plan) else scheduler.advance()
             outcome = _Watch()
         else:
+            if self.home is not None:
+                self.home.observe(plan)
             ended = False
             outcome = self._watch(step, plan, executed)
         self._step = step + 1
@@ -316,6 +323,7 @@ class ProgressMonitor:
             "scheduler": self.scheduler.state_dict(),
             "detector": save(),
             "replay": None if self.replay is None else self.replay.state_dict(),
+            "home": None if self.home is None else self.home.state_dict(),
             "events": self.events,
         }
 
@@ -334,10 +342,16 @@ class ProgressMonitor:
             started = bool(state["started"])
         except (KeyError, TypeError, ValueError) as err:
             raise StateError(f"ProgressMonitor: bad saved state: {err!r}") from None
+        home = None
+        if self.home is not None:  # read first: a bad saved point changes nothing
+            home = ReturnHome(self.home.radius)
+            home.load_state_dict(state.get("home") or {"home": None})
         self.scheduler.load_state_dict(state["scheduler"])
         load(state["detector"])
         if self.replay is not None:
             self.replay.load_state_dict(state.get("replay") or {"actions": []})
+        if home is not None:
+            self.home = home
         self._decisions, self._step, self._started = decisions, step, started
 
     def __repr__(self) -> str:

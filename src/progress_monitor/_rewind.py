@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, Final
 
 from progress_monitor._errors import ConfigError, StateError
+from progress_monitor._plan import Plan
 from progress_monitor.detectors._base import check_int
 
-__all__ = ["REWIND_INSTRUCTION", "RewindScheduler"]
+__all__ = ["REWIND_INSTRUCTION", "ReturnHome", "RewindScheduler"]
 
 REWIND_INSTRUCTION: Final = "return to initial position"
 """The instruction SPR models learned from reversed demonstrations."""
@@ -154,6 +156,14 @@ class RewindScheduler:
         if queries == 0:
             self._cooldown_left = self.cooldown
 
+    def stop(self) -> bool:
+        """End the rewind in force now, counting this query (as :meth:`advance` does when the
+        rewind's last query passes); return True if a rewind was in force."""
+        if self._remaining == 0:
+            return False
+        self._remaining = 1
+        return self.advance()
+
     def advance(self) -> bool:
         """Count one model query; return True if this query ended the rewind in force."""
         if self._remaining > 0:
@@ -196,3 +206,75 @@ class RewindScheduler:
             f"RewindScheduler(instruction={self.rewind_instruction!r}, steps={self.steps}, "
             f"cooldown={self.cooldown}, max_rewinds={self.max_rewinds})"
         )
+
+
+class ReturnHome:
+    """Tells when a rewind has brought the gripper back to where the episode started.
+
+    The *home* point is the start of the first planned trajectory of the episode (a planned
+    trajectory starts at the gripper's current image position, for SPR as for MolmoAct). An answer
+    given under the rewind instruction is *home* when its trajectory starts within ``radius``
+    pixels of that point. The monitor ends a rewind at the first such answer (``rewind.until =
+    "home"``), or after ``rewind.steps`` queries, whichever comes first.
+
+    Args:
+        radius: the distance, in pixels of the 256 x 256 plan image, that counts as home (> 0).
+
+    Example:
+        >>> from progress_monitor import Point
+        >>> home = ReturnHome(radius=10)
+        >>> home.observe(Plan(count=2, trajectory=(Point(100, 50), Point(120, 80))))
+        >>> home.reached(Plan(count=2, trajectory=(Point(140, 90),))), home.reached(
+        ...     Plan(count=2, trajectory=(Point(106, 58), Point(100, 50))))
+        (False, True)
+    """
+
+    __slots__ = ("_home", "radius")
+
+    def __init__(self, radius: float = 12.0) -> None:
+        if isinstance(radius, bool) or not isinstance(radius, (int, float)):
+            raise ConfigError("radius", radius, "must be a number > 0")
+        if not (math.isfinite(radius) and radius > 0):
+            raise ConfigError("radius", radius, "must be a number > 0")
+        self.radius = float(radius)
+        self._home: tuple[int, int] | None = None
+
+    def reset(self) -> None:
+        """Forget the home point (at every episode start)."""
+        self._home = None
+
+    @property
+    def home(self) -> tuple[int, int] | None:
+        """The home point, or ``None`` before a plan with a trajectory was observed."""
+        return self._home
+
+    def observe(self, plan: Plan | None) -> None:
+        """Take the home point from ``plan`` if none is known yet and it has a trajectory."""
+        if self._home is None and plan is not None and plan.trajectory:
+            first = plan.trajectory[0]
+            self._home = (first[0], first[1])
+
+    def reached(self, plan: Plan | None) -> bool:
+        """Whether ``plan``'s trajectory starts within :attr:`radius` of home (False without either)."""
+        if self._home is None or plan is None or not plan.trajectory:
+            return False
+        x, y = plan.trajectory[0]
+        return math.hypot(x - self._home[0], y - self._home[1]) <= self.radius
+
+    def state_dict(self) -> dict[str, Any]:
+        """The home point as plain data."""
+        return {"home": None if self._home is None else list(self._home)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a state saved by :meth:`state_dict`."""
+        try:
+            home = state["home"]
+            point = None if home is None else (int(home[0]), int(home[1]))
+            if home is not None and len(home) != 2:
+                raise ValueError(f"home must be an (x, y) pair, actual value: {home!r}")
+        except (KeyError, TypeError, ValueError, IndexError) as err:
+            raise StateError(f"ReturnHome: bad saved state: {err!r}") from None
+        self._home = point
+
+    def __repr__(self) -> str:
+        return f"ReturnHome(radius={self.radius})"

@@ -87,8 +87,9 @@ def check_fires_on_regression(
 
 def check_rewind_budget(config: MonitorConfig, plans: Sequence[Plan | None]) -> None:
     """Whatever the answers: at most ``max_rewinds`` rewinds start; each keeps the rewind
-    instruction for exactly ``steps`` queries, then the task returns; none starts within
-    ``cooldown`` queries of the previous one's end."""
+    instruction for exactly ``steps`` queries (with ``until="home"``: for 1 to ``steps``
+    queries), then the task returns; none starts within ``cooldown`` queries of the previous
+    one's end."""
     r = config.rewind
     decisions = _run(config, plans)
     starts = [d.step for d in decisions if d.rewind_started]
@@ -97,12 +98,17 @@ def check_rewind_budget(config: MonitorConfig, plans: Sequence[Plan | None]) -> 
     if r.mode == "reverse_replay":
         return
     for s in starts:
-        window = decisions[s : s + r.steps + 1]
-        if len(window) < r.steps + 1:
+        length = next((i for i, d in enumerate(decisions[s + 1 :], 1) if not d.rewinding), None)
+        if length is None:
+            if len(decisions) - s - 1 > r.steps:
+                raise PropertyViolation(f"the rewind started at query {s} lasted more than {r.steps} queries")
             continue  # the episode ended during the rewind
-        if [d.rewinding for d in window] != [True] * r.steps + [False] or not window[-1].rewind_ended:
-            raise PropertyViolation(f"the rewind started at query {s} did not last exactly {r.steps} queries")
-        end = s + r.steps
+        if length > r.steps or (r.until == "steps" and length != r.steps):
+            want = f"exactly {r.steps}" if r.until == "steps" else f"1 to {r.steps}"
+            raise PropertyViolation(f"the rewind started at query {s} lasted {length} queries, not {want}")
+        if not decisions[s].rewinding or not decisions[s + length].rewind_ended:
+            raise PropertyViolation(f"the rewind started at query {s} did not end with rewind_ended")
+        end = s + length
         again = [t for t in starts if end < t <= end + r.cooldown]
         if again:
             raise PropertyViolation(f"a rewind started at query {again[0]}, within cooldown={r.cooldown}")
