@@ -21,12 +21,21 @@ The scenario (task, initial state, fault timing) was chosen to show a rewind tha
 report says so, and points to the measured tables of ``docs/results.md``, where the monitor does
 not always help.
 
+``--task libero_object/5`` runs the LIBERO-Object scenario instead: the shipped LIBERO-Object
+checkpoint (wrist camera) on held-out initial state 40, the tomato sauce dropped 3 steps after
+the grasp; the count rises back, the rewind runs and the policy grasps again and succeeds, while
+the same episode without the monitor fails. Any other ``libero_object/N`` runs the same drop on
+state 40, a scenario nobody chose (the report says so). The scenarios are in
+:mod:`spr_reference.demo_scenarios`.
+
 ``--monitor-config CFG`` runs any :class:`~progress_monitor.MonitorConfig` instead of the
-``paper`` preset: a JSON file (e.g. the output of ``progress-monitor calibrate``) or ``preset:NAME``.
+scenario's (the ``paper`` preset): a JSON file (e.g. the output of ``progress-monitor calibrate``)
+or ``preset:NAME``.
 
 Example::
 
     spr demo --out demo_out
+    spr demo --task libero_object/5 --out demo_libero
     spr demo --out demo_cal --monitor-config cfg.json
 """
 
@@ -37,93 +46,40 @@ import json
 import logging
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
 
 from progress_monitor.atomic import atomic_path, atomic_write
+from spr_reference.demo_scenarios import (
+    CHECKPOINT_DEMO,
+    EXPERT_DEMO,
+    LIBERO_OBJECT_DEMO,
+    DemoSetup,
+    choose_policy,
+    demo_checkpoint,
+)
 
-__all__ = ["CHECKPOINT_DEMO", "EXPERT_DEMO", "DemoSetup", "add_demo_parser", "format_report", "run_demo"]
+__all__ = [
+    "CHECKPOINT_DEMO",
+    "EXPERT_DEMO",
+    "LIBERO_OBJECT_DEMO",
+    "DemoSetup",
+    "add_demo_parser",
+    "format_report",
+    "run_demo",
+]
 
 _log = logging.getLogger("spr.demo")
 
 
-@dataclass(frozen=True)
-class DemoSetup:
-    """One demo scenario: the task, initial state, step limit and the injected drop.
-
-    Attributes:
-        task: the task name.
-        init_state: the initial-state index.
-        max_steps: the step limit.
-        trigger: ``"grasped"`` (drop while lifting) or ``"lifted"`` (drop in transport).
-        delay: steps after the trigger event before the gripper is forced open.
-        duration: steps the gripper is held open.
-        story: how the failure reads in the report.
-    """
-
-    task: str
-    init_state: int
-    max_steps: int
-    trigger: str
-    delay: int
-    duration: int
-    story: str
-    image_size: int = 128
-    seed: int = 0
-
-    def fault(self) -> Any:
-        """The harness fault spec."""
-        from spr_reference.sim import DropObject, Trigger
-
-        return DropObject(trigger=Trigger(on=self.trigger, delay=self.delay), duration=self.duration)
-
-
-CHECKPOINT_DEMO: Final = DemoSetup(
-    "lift",
-    0,
-    200,
-    "grasped",
-    3,
-    25,
-    "the gripper opens 3 steps after the grasp: the cube drops while being lifted",
-)
-"""The scenario with the shipped ``lift`` checkpoint."""
-
-EXPERT_DEMO: Final = DemoSetup(
-    "stack", 0, 400, "lifted", 5, 15, "the gripper opens while the red cube is carried: it drops in transport"
-)
-"""The scenario with the scripted expert (used when no checkpoint ships, or ``--policy expert``)."""
-
-
-def _choose_policy(choice: str) -> tuple[str, DemoSetup]:
-    """``("checkpoint", CHECKPOINT_DEMO)`` or ``("expert", EXPERT_DEMO)``."""
-    if choice in ("auto", "spr"):
-        from spr_reference.eval.policies import default_checkpoint_dir
-
-        path = default_checkpoint_dir() / f"{CHECKPOINT_DEMO.task}.safetensors"
-        if path.is_file():
-            try:
-                import safetensors  # noqa: F401
-                import torch  # noqa: F401
-
-                return "checkpoint", CHECKPOINT_DEMO
-            except ImportError as err:
-                if choice == "spr":
-                    raise ImportError(f"the checkpoint needs torch and safetensors: {err}") from None
-                _log.warning("cannot load the checkpoint (%s); using the scripted expert", err)
-        elif choice == "spr":
-            raise FileNotFoundError(
-                f"no shipped checkpoint at {path}; train one (docs/model.md section 8) or use --policy expert"
-            )
-    return "expert", EXPERT_DEMO
-
-
 def _build(kind: str, setup: DemoSetup) -> tuple[Any, Any, str]:
-    from spr_reference.eval.policies import default_checkpoint_dir
+    from spr_reference.model.checkpoint_files import checkpoint_model_config
     from spr_reference.sim import EnvConfig, ExpertConfig, ScriptedExpert, make_env
 
-    env = make_env(setup.task, EnvConfig(image_size=setup.image_size))  # same scene in every process
+    path = demo_checkpoint(setup.task)
+    wrist = kind == "checkpoint" and bool(checkpoint_model_config(path).get("wrist", False))
+    # same scene in every process; the wrist camera when the model reads it (as spr eval does)
+    env = make_env(setup.task, EnvConfig(image_size=setup.image_size, wrist=wrist))
     if kind == "expert":
         return (
             env,
@@ -132,7 +88,6 @@ def _build(kind: str, setup: DemoSetup) -> tuple[Any, Any, str]:
         )
     from spr_reference.model import SPRPolicy
 
-    path = default_checkpoint_dir() / f"{setup.task}.safetensors"
     return env, SPRPolicy.from_checkpoint(path, threads=1), f"the shipped SPR checkpoint {path.name}"
 
 
@@ -165,6 +120,12 @@ RESULTS_NOTE: Final = (
     "monitor, episodes rescued and lost by a rewind)"
 )
 """What the printed report says about how representative the demo is."""
+
+UNCHOSEN_NOTE: Final = (
+    "this scenario was not chosen (no demo was searched for this task): the rewind may not help "
+    "here; see the measured tables in docs/results.md"
+)
+"""The note of a scenario nobody chose (``--task libero_object/N`` other than the chosen one)."""
 
 PROGRESS_EVERY: Final = 50
 """Control steps between two progress lines of an episode."""
@@ -204,7 +165,8 @@ def run_demo(
     policy: str = "auto",
     compare: bool = True,
     every: int = 2,
-    monitor_config: str = "preset:paper",
+    monitor_config: str | None = None,
+    task: str | None = None,
 ) -> dict[str, Any]:
     """Run the demo and write its files into ``out``; returns the report (also ``report.json``).
 
@@ -213,15 +175,20 @@ def run_demo(
         policy: ``"auto"`` (shipped checkpoint if any, else the expert), ``"spr"`` or ``"expert"``.
         compare: also run the same episode without the monitor.
         every: render a video frame every ``every`` steps (besides the query images).
-        monitor_config: the monitor's config: a MonitorConfig JSON file or ``preset:NAME``.
+        monitor_config: the monitor's config: a MonitorConfig JSON file or ``preset:NAME``
+            (default: the scenario's, ``preset:paper`` for every shipped scenario).
+        task: the scenario's task (see :mod:`spr_reference.demo_scenarios`; default ``lift``).
 
     Raises:
         ConfigError: ``monitor_config`` cannot be read.
+        ValueError: an unknown ``task``.
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
     from progress_monitor import ProgressMonitor
     from progress_monitor.cli import config_argument
 
+    kind, setup = choose_policy(policy, task)
+    monitor_config = setup.monitor_config if monitor_config is None else monitor_config
     config = config_argument(monitor_config)
     described = (
         f"preset '{monitor_config.removeprefix('preset:')}'"
@@ -235,7 +202,6 @@ def run_demo(
     start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    kind, setup = _choose_policy(policy)
     _log.info("building the %s scene and loading the policy", setup.task)
     env, agent, used = _build(kind, setup)
     fault = setup.fault()
@@ -273,6 +239,7 @@ def run_demo(
         "instruction": env.instruction,
         "init_state": setup.init_state,
         "failure": setup.story,
+        "chosen": setup.chosen,
         "fault": fault.model_dump(mode="json"),
         "monitor": f"ProgressMonitor {described}",
         "monitor_config": config.model_dump(mode="json"),
@@ -318,7 +285,7 @@ def format_report(report: dict[str, Any]) -> str:
     if "without_monitor" in report:
         lines.append(f"same episode without the monitor: {_outcome(report['without_monitor'])}")
     lines += [
-        f"note: {RESULTS_NOTE}",
+        f"note: {RESULTS_NOTE if report.get('chosen', True) else UNCHOSEN_NOTE}",
         f"wrote: {', '.join(report['files'])}",
         f"total time {report['total_time_s']} s",
     ]
@@ -337,9 +304,13 @@ def _run(args: argparse.Namespace) -> int:
             compare=not args.no_compare,
             every=args.every,
             monitor_config=args.monitor_config,
+            task=args.task,
         )
     except ConfigError as err:
         _log.error("--monitor-config %s: %s", args.monitor_config, err)
+        return 2
+    except (ValueError, FileNotFoundError, ImportError) as err:
+        _log.error("%s", err)
         return 2
     print(format_report(report))
     return 0
@@ -359,11 +330,17 @@ def add_demo_parser(commands: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--no-compare", action="store_true", help="skip the run without the monitor")
     p.add_argument(
+        "--task",
+        default=None,
+        help=f"the scenario: lift (default) or {LIBERO_OBJECT_DEMO.task} (the chosen LIBERO-Object "
+        "one; any libero_object/N runs the same drop on initial state 40, not chosen)",
+    )
+    p.add_argument(
         "--monitor-config",
-        default="preset:paper",
+        default=None,
         metavar="CFG",
         help="the monitor's MonitorConfig: a JSON file (e.g. from progress-monitor calibrate) or "
-        "preset:NAME (default preset:paper)",
+        "preset:NAME (default: the scenario's, preset:paper)",
     )
     p.add_argument("--every", type=int, default=2, help="video frame every N steps (default 2)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")

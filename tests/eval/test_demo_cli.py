@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import stat
 from pathlib import Path
 
@@ -34,6 +35,58 @@ def test_demo_detects_the_drop_rewinds_and_recovers(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "report.json").read_text())["policy"] == report["policy"]
     (episode,) = iter_episodes([tmp_path / "demo_log.jsonl"])
     assert episode.success is True
+
+
+@pytest.mark.sim
+@pytest.mark.slow
+def test_libero_object_demo_rescues_the_drop_that_fails_without_the_monitor(tmp_path: Path) -> None:
+    """The chosen LIBERO-Object scenario: the drop is detected, the rewind runs, the episode succeeds;
+    the same episode without the monitor fails."""
+    pytest.importorskip("rerun")
+    pytest.importorskip("torch")
+    from spr_reference.demo import run_demo
+
+    report = run_demo(tmp_path, task="libero_object/5", every=8)
+    run = report["with_monitor"]
+    assert (report["task"], report["init_state"], report["chosen"]) == ("libero_object/5", 40, True)
+    assert report["policy"] == "the shipped SPR checkpoint libero_object.safetensors"
+    assert any("fault drop_object fired" in e for e in run["events"])
+    assert any("count_regression fired" in e for e in run["events"])
+    assert run["rewinds"] >= 1 and "return to initial position" in run["instructions"]
+    assert run["success"], run["events"]
+    assert not report["without_monitor"]["success"]
+    assert (tmp_path / "frame_rewind.png").stat().st_size > 0
+
+
+def test_the_demo_scenarios_by_task() -> None:
+    from spr_reference.demo_scenarios import CHECKPOINT_DEMO, LIBERO_OBJECT_DEMO, demo_setup
+    from spr_reference.eval.episode import episode_seed
+
+    assert demo_setup("lift") is CHECKPOINT_DEMO
+    assert demo_setup("libero_object/5") is LIBERO_OBJECT_DEMO
+    # the chosen LIBERO-Object scenario is episode 40 of `spr eval --suite drop`: same state, seed, limit
+    assert LIBERO_OBJECT_DEMO.seed == episode_seed(0, "libero_object/5", "drop", 40)
+    assert (LIBERO_OBJECT_DEMO.init_state, LIBERO_OBJECT_DEMO.max_steps) == (40, 280)
+    assert (LIBERO_OBJECT_DEMO.trigger, LIBERO_OBJECT_DEMO.delay, LIBERO_OBJECT_DEMO.duration) == (
+        "grasped", 3, 25)  # fmt: skip
+    other = demo_setup("libero_object/2")
+    assert (other.task, other.init_state, other.chosen) == ("libero_object/2", 40, False)
+    assert other.seed == episode_seed(0, "libero_object/2", "drop", 40)
+    assert other.monitor_config == "preset:paper"
+
+
+@pytest.mark.parametrize("task", ["stack", "libero_object/x", "libero_spatial/0", "libero_object", ""])
+def test_demo_refuses_an_unknown_task_before_running(
+    task: str, caplog: pytest.LogCaptureFixture, tmp_path: Path
+) -> None:
+    message = f"--task {task!r}: a demo runs on libero_object/5, lift or libero_object/<index>"
+    assert main(["demo", "--task", task, "--out", str(tmp_path / "d")]) == 2
+    assert message in caplog.text
+    assert not (tmp_path / "d").exists()
+    from spr_reference.demo_scenarios import demo_setup
+
+    with pytest.raises(ValueError, match=re.escape(message)):
+        demo_setup(task)
 
 
 def test_eval_cli_rejects_an_unknown_policy(caplog: pytest.LogCaptureFixture, tmp_path: Path) -> None:
@@ -83,7 +136,7 @@ def test_demo_and_eval_are_registered(capsys: pytest.CaptureFixture[str]) -> Non
 
 
 def test_the_printed_report_says_the_scenario_was_chosen_and_lists_every_file() -> None:
-    from spr_reference.demo import RESULTS_NOTE, format_report
+    from spr_reference.demo import RESULTS_NOTE, UNCHOSEN_NOTE, format_report
 
     rewind = "return to initial position"
     run = {"success": True, "success_step": 111, "steps": 111, "rewinds": 1, "counts": [2, 1, 2, 2],
@@ -98,6 +151,8 @@ def test_the_printed_report_says_the_scenario_was_chosen_and_lists_every_file() 
     assert f"note: {RESULTS_NOTE}" in lines and "docs/results.md" in RESULTS_NOTE
     assert "chosen to show a rewind that helps" in RESULTS_NOTE
     assert "wrote: o/demo.gif, o/report.json" in lines
+    unchosen = format_report({**report, "chosen": False}).splitlines()
+    assert f"note: {UNCHOSEN_NOTE}" in unchosen and "not chosen" in UNCHOSEN_NOTE
 
 
 def test_demo_refuses_a_bad_monitor_config_before_running(

@@ -1,0 +1,180 @@
+"""The scenarios ``spr demo`` runs: task, initial state, seed, injected drop, monitor config.
+
+Each scenario was chosen (searched over a few candidates) to show a rewind that helps; the demo's
+report says so. ``spr demo`` runs ``lift`` by default; ``--task`` picks another:
+
+===================  ==========================================================================
+task                 scenario
+===================  ==========================================================================
+``lift``             the shipped ``lift`` checkpoint, initial state 0, the cube dropped 3 steps
+                     after the grasp (:data:`CHECKPOINT_DEMO`)
+``libero_object/5``  the shipped LIBERO-Object checkpoint, held-out initial state 40, the tomato
+                     sauce dropped 3 steps after the grasp, as episode 40 of ``spr eval --suite
+                     drop`` (:data:`LIBERO_OBJECT_DEMO`)
+``libero_object/N``  any other LIBERO-Object task: the same drop on initial state 40 with the
+                     evaluation's seed, *not* a chosen scenario (the report says so)
+===================  ==========================================================================
+
+Without a checkpoint (or ``--policy expert``) the scripted expert plays :data:`EXPERT_DEMO`
+(``stack``), or the asked task's scenario when ``--task`` is given.
+
+Example:
+    >>> demo_setup("libero_object/5").init_state, demo_setup("libero_object/5").chosen
+    (40, True)
+    >>> demo_setup("libero_object/2").chosen
+    False
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Final
+
+__all__ = [
+    "CHECKPOINT_DEMO",
+    "DEMOS",
+    "EXPERT_DEMO",
+    "LIBERO_OBJECT_DEMO",
+    "DemoSetup",
+    "choose_policy",
+    "demo_checkpoint",
+    "demo_setup",
+]
+
+_log = logging.getLogger("spr.demo")
+
+
+@dataclass(frozen=True)
+class DemoSetup:
+    """One demo scenario: the task, initial state, step limit and the injected drop.
+
+    Attributes:
+        task: the task name.
+        init_state: the initial-state index.
+        max_steps: the step limit.
+        trigger: ``"grasped"`` (drop while lifting) or ``"lifted"`` (drop in transport).
+        delay: steps after the trigger event before the gripper is forced open.
+        duration: steps the gripper is held open.
+        story: how the failure reads in the report.
+        image_size: the policy camera resolution.
+        seed: the episode seed (faults and perturbations).
+        monitor_config: the monitor config used when ``spr demo`` is given none: a MonitorConfig
+            JSON file or ``preset:NAME``.
+        chosen: whether the scenario was chosen to show a rewind that helps.
+    """
+
+    task: str
+    init_state: int
+    max_steps: int
+    trigger: str
+    delay: int
+    duration: int
+    story: str
+    image_size: int = 128
+    seed: int = 0
+    monitor_config: str = "preset:paper"
+    chosen: bool = True
+
+    def fault(self) -> Any:
+        """The harness fault spec."""
+        from spr_reference.sim import DropObject, Trigger
+
+        return DropObject(trigger=Trigger(on=self.trigger, delay=self.delay), duration=self.duration)
+
+
+CHECKPOINT_DEMO: Final = DemoSetup(
+    "lift",
+    0,
+    200,
+    "grasped",
+    3,
+    25,
+    "the gripper opens 3 steps after the grasp: the cube drops while being lifted",
+)
+"""The scenario with the shipped ``lift`` checkpoint."""
+
+EXPERT_DEMO: Final = DemoSetup(
+    "stack", 0, 400, "lifted", 5, 15, "the gripper opens while the red cube is carried: it drops in transport"
+)
+"""The scenario with the scripted expert (used when no checkpoint ships, or ``--policy expert``)."""
+
+LIBERO_OBJECT_DEMO: Final = DemoSetup(
+    "libero_object/5",
+    40,
+    280,
+    "grasped",
+    3,
+    25,
+    "the gripper opens 3 steps after the grasp: the tomato sauce drops back while being lifted",
+    seed=582864927,  # episode_seed(0, "libero_object/5", "drop", 40): episode 40 of spr eval --suite drop
+)
+"""The LIBERO-Object scenario: held-out initial state 40 of ``libero_object/5`` (the tomato sauce
+in the basket), the drop of ``spr eval --suite drop`` and its seed; 280 steps (LIBERO's limit)."""
+
+DEMOS: Final[dict[str, DemoSetup]] = {s.task: s for s in (CHECKPOINT_DEMO, LIBERO_OBJECT_DEMO)}
+"""The chosen scenarios of the shipped checkpoints, by task."""
+
+
+def demo_setup(task: str) -> DemoSetup:
+    """The scenario of ``task``: a chosen one (:data:`DEMOS`), else the evaluation's drop episode 40.
+
+    Raises:
+        ValueError: ``task`` is neither a chosen scenario's task nor ``libero_object/<index>``
+            (the message lists the valid ones).
+    """
+    if task in DEMOS:
+        return DEMOS[task]
+    suite, sep, index = task.partition("/")
+    if suite == "libero_object" and sep and index.isdigit():
+        from spr_reference.eval.episode import episode_seed
+
+        return replace(
+            LIBERO_OBJECT_DEMO,
+            task=task,
+            story="the gripper opens 3 steps after the grasp: the object drops back while being lifted",
+            seed=episode_seed(0, task, "drop", LIBERO_OBJECT_DEMO.init_state),
+            chosen=False,
+        )
+    raise ValueError(f"--task {task!r}: a demo runs on {', '.join(sorted(DEMOS))} or libero_object/<index>")
+
+
+def demo_checkpoint(task: str) -> Path:
+    """The shipped checkpoint that plays ``task`` (the task's own file, else its suite's)."""
+    from spr_reference.eval.policies import default_checkpoint_dir
+    from spr_reference.model.checkpoint_files import find_checkpoint
+
+    return find_checkpoint(default_checkpoint_dir(), task)
+
+
+def choose_policy(choice: str, task: str | None = None) -> tuple[str, DemoSetup]:
+    """``("checkpoint", setup)`` or ``("expert", setup)`` for ``--policy choice`` and ``--task``.
+
+    Without ``task``: the ``lift`` checkpoint's scenario, or the expert on :data:`EXPERT_DEMO`.
+    With ``task``: that task's scenario (:func:`demo_setup`), played by its shipped checkpoint or
+    by the expert.
+
+    Raises:
+        ValueError: an unknown ``task``.
+        FileNotFoundError: ``choice="spr"`` and no checkpoint ships for the task.
+        ImportError: ``choice="spr"`` without torch or safetensors.
+    """
+    setup = CHECKPOINT_DEMO if task is None else demo_setup(task)
+    if choice in ("auto", "spr"):
+        path = demo_checkpoint(setup.task)
+        if path.is_file():
+            try:
+                import safetensors  # noqa: F401
+                import torch  # noqa: F401
+
+                return "checkpoint", setup
+            except ImportError as err:
+                if choice == "spr":
+                    raise ImportError(f"the checkpoint needs torch and safetensors: {err}") from None
+                _log.warning("cannot load the checkpoint (%s); using the scripted expert", err)
+        elif choice == "spr":
+            raise FileNotFoundError(
+                f"no shipped checkpoint at {path}; train one (docs/model.md section 8) or use --policy expert"
+            )
+    return "expert", EXPERT_DEMO if task is None else setup
