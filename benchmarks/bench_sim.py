@@ -39,8 +39,8 @@ def _since(t0: tuple[float, float]) -> tuple[float, float]:
 
 def measure(task: str, steps: int, repeats: int, size: int) -> dict[str, Any]:
     """Best-of-``repeats`` wall and CPU seconds of each variant on one task."""
+    from spr_reference.loop.runner import run_episode
     from spr_reference.sim.env import EnvConfig, make_env
-    from spr_reference.sim.runner import run_episode
 
     env = make_env(task, EnvConfig(image_size=size))
     action = np.zeros(7)

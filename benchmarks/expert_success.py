@@ -19,9 +19,9 @@ from pathlib import Path
 
 
 def _measure(task: str, states: int, chunk: int, max_steps: int | None) -> dict[str, object]:
+    from spr_reference.expert.scripted import ExpertConfig, ScriptedExpert
+    from spr_reference.loop.runner import run_episode
     from spr_reference.sim.env import make_env
-    from spr_reference.sim.expert import ExpertConfig, ScriptedExpert
-    from spr_reference.sim.runner import run_episode
 
     env = make_env(task)
     expert = ScriptedExpert(env, ExpertConfig(chunk_size=chunk))

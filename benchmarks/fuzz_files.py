@@ -33,7 +33,7 @@ def _peak_mib() -> float:
 def read_demo_file(path: str) -> tuple[str, float]:
     """How reading ``path`` ended (``read``, ``refused`` or ``FAIL ...``), and this worker's peak
     memory in MiB."""
-    from spr_reference.sim.recording import DemoFileError, read_demos
+    from spr_reference.demos.recording import DemoFileError, read_demos
 
     try:
         read_demos(path)
@@ -88,7 +88,7 @@ class _Runner:
 def _good_demo_file(path: Path) -> None:
     import numpy as np
 
-    from spr_reference.sim.recording import DemoWriter
+    from spr_reference.demos.recording import DemoWriter
 
     rng = np.random.default_rng(0)
     settings = {"task": {"family": "robosuite", "env_class": "Lift", "name": "lift"}}

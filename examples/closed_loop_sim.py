@@ -13,7 +13,10 @@ from __future__ import annotations
 import sys
 
 from progress_monitor import ProgressMonitor
-from spr_reference.sim import DropObject, ExpertConfig, ScriptedExpert, Trigger, make_env, run_episode
+from spr_reference.conditions import DropObject, Trigger
+from spr_reference.expert import ExpertConfig, ScriptedExpert
+from spr_reference.loop import run_episode
+from spr_reference.sim import make_env
 
 
 def main() -> int:

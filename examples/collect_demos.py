@@ -8,7 +8,7 @@ from __future__ import annotations
 import sys
 
 from spr_reference.cli import main as spr
-from spr_reference.sim import read_demos
+from spr_reference.demos import read_demos
 
 
 def main(argv: list[str]) -> int:

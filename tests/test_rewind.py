@@ -8,7 +8,16 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from progress_monitor import REWIND_INSTRUCTION, ConfigError, ReverseReplay, RewindScheduler, StateError
+from progress_monitor import (
+    GRIPPER_INDEX,
+    GRIPPER_OPEN,
+    REWIND_INSTRUCTION,
+    ConfigError,
+    ReverseReplay,
+    RewindScheduler,
+    StateError,
+    reverse_motion,
+)
 
 TASK = "put the bowl on the plate"
 
@@ -223,3 +232,19 @@ def test_start_replay_equals_a_rewind_of_no_queries(cooldown, events):
             replay.advance()
             zero.advance()
         assert replay.state_dict() == zero.state_dict()
+
+
+@given(st.lists(st.tuples(*[st.floats(-1, 1)] * 7), max_size=30))
+def test_reverse_motion_with_reversed_gripper_is_its_own_inverse(actions):
+    """Reversing the reversed motion gives the recorded motion back, exactly."""
+    assert reverse_motion(reverse_motion(actions, gripper="reverse"), gripper="reverse") == tuple(actions)
+
+
+@pytest.mark.parametrize("gripper", ["hold", "reverse", "open"])
+def test_reverse_replay_recovers_with_reverse_motion(gripper):
+    replay = ReverseReplay(horizon=3, gripper=gripper)
+    recorded = [act(0.1), act(0.2), act(0.3, g=1.0)]
+    replay.record(recorded)
+    assert replay.recovery_actions() == reverse_motion(recorded, gripper=gripper)
+    assert reverse_motion([], gripper=gripper) == ()
+    assert (GRIPPER_INDEX, GRIPPER_OPEN) == (6, -1.0)

@@ -61,7 +61,13 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; at run time the names load
         description_problem,
     )
     from progress_monitor._recorder import Reading, StateRecorder
-    from progress_monitor._recovery import GripperReplay, ReverseReplay
+    from progress_monitor._recovery import (
+        GRIPPER_INDEX,
+        GRIPPER_OPEN,
+        GripperReplay,
+        ReverseReplay,
+        reverse_motion,
+    )
     from progress_monitor._rewind import REWIND_INSTRUCTION, ReturnHome, RewindScheduler
     from progress_monitor.adapters import MonitoredLeRobotPolicy, MonitoredPolicy
     from progress_monitor.detectors import (
@@ -92,6 +98,8 @@ __all__ = [
     "COORD_MAX",
     "DEPTH_MAX",
     "DETECTORS",
+    "GRIPPER_INDEX",
+    "GRIPPER_OPEN",
     "MAX_COUNT",
     "MAX_DESCRIPTION_LENGTH",
     "MAX_TEXT_LENGTH",
@@ -153,6 +161,7 @@ __all__ = [
     "lazy_exports",
     "parse_for_monitor",
     "parse_plan",
+    "reverse_motion",
 ]
 
 _HOMES: Final = {
@@ -160,6 +169,8 @@ _HOMES: Final = {
     "COORD_MAX": "progress_monitor._plan",
     "DEPTH_MAX": "progress_monitor._plan",
     "DETECTORS": "progress_monitor.detectors",
+    "GRIPPER_INDEX": "progress_monitor._recovery",
+    "GRIPPER_OPEN": "progress_monitor._recovery",
     "MAX_COUNT": "progress_monitor._plan",
     "MAX_DESCRIPTION_LENGTH": "progress_monitor._plan",
     "MAX_TEXT_LENGTH": "progress_monitor._parser",
@@ -219,6 +230,7 @@ _HOMES: Final = {
     "iter_episodes": "progress_monitor.offline",
     "parse_for_monitor": "progress_monitor._parser",
     "parse_plan": "progress_monitor._parser",
+    "reverse_motion": "progress_monitor._recovery",
 }
 """The private module that defines each exported name."""
 

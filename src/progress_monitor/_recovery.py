@@ -1,16 +1,30 @@
-"""``ReverseReplay``: model-free recovery for policies never trained to rewind."""
+"""``ReverseReplay``: model-free recovery for policies never trained to rewind.
+
+The vocabulary of reversing motion lives here and is shared with the data side (the reference
+system's rewind demonstrations play a demo backwards with :func:`reverse_motion`): the delta
+dimensions negated (:data:`DELTA_DIMS`), the gripper command's index (:data:`GRIPPER_INDEX`) and
+open value (:data:`GRIPPER_OPEN`), and the gripper modes (:data:`GripperReplay`).
+"""
 
 from __future__ import annotations
 
 import math
 from collections import deque
 from collections.abc import Iterable, Sequence
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 from progress_monitor._errors import ConfigError, StateError
 from progress_monitor.detectors._base import check_int
 
-__all__ = ["GripperReplay", "ReverseReplay"]
+__all__ = [
+    "DELTA_DIMS",
+    "GRIPPER_INDEX",
+    "GRIPPER_MODES",
+    "GRIPPER_OPEN",
+    "GripperReplay",
+    "ReverseReplay",
+    "reverse_motion",
+]
 
 GripperReplay = Literal["hold", "reverse", "open"]
 """How :class:`ReverseReplay` sets the gripper command while it backs the arm out.
@@ -19,9 +33,53 @@ GripperReplay = Literal["hold", "reverse", "open"]
 - ``"reverse"``: replay the recorded gripper commands in reverse order (undo grasps too).
 - ``"open"``: command the gripper open (``open_value``) throughout.
 """
-_GRIPPER_MODES: tuple[GripperReplay, ...] = ("hold", "reverse", "open")
+GRIPPER_MODES: Final[tuple[GripperReplay, ...]] = ("hold", "reverse", "open")
+"""The valid :data:`GripperReplay` values."""
+DELTA_DIMS: Final[tuple[int, ...]] = (0, 1, 2, 3, 4, 5)
+"""The delta dimensions of a 7-D OSC_POSE-style action (translation, rotation): negated to reverse."""
+GRIPPER_INDEX: Final = 6
+"""Index of the gripper command in a 7-D action."""
+GRIPPER_OPEN: Final = -1.0
+"""The gripper command that opens (robosuite, LIBERO)."""
 
 Action = tuple[float, ...]
+
+
+def reverse_motion(
+    actions: Iterable[Sequence[float]],
+    *,
+    negate: Sequence[int] = DELTA_DIMS,
+    gripper_index: int | None = GRIPPER_INDEX,
+    gripper: GripperReplay = "hold",
+    open_value: float = GRIPPER_OPEN,
+) -> tuple[Action, ...]:
+    """The actions that undo ``actions`` (oldest first): newest first, the ``negate`` dimensions
+    negated, the gripper command per ``gripper`` (``"hold"``: the last one of ``actions``,
+    ``"reverse"``: each row's own, ``"open"``: ``open_value``).
+
+    Rows are taken as they are (:meth:`ReverseReplay.checked` validates recorded ones).
+
+    Example:
+        >>> reverse_motion([(0.1, 0, 0, 0, 0, 0, -1), (0.2, 0, 0, 0, 0, 0, 1)], gripper="open")[0]
+        (-0.2, -0.0, -0.0, -0.0, -0.0, -0.0, -1.0)
+    """
+    recorded = [tuple(float(v) for v in action) for action in actions]
+    if not recorded:
+        return ()
+    g = gripper_index
+    last_grip = recorded[-1][g] if g is not None else 0.0
+    out = []
+    for action in reversed(recorded):
+        row = list(action)
+        for i in negate:
+            row[i] = -row[i]
+        if g is not None:
+            if gripper == "hold":
+                row[g] = last_grip
+            elif gripper == "open":
+                row[g] = float(open_value)
+        out.append(tuple(row))
+    return tuple(out)
 
 
 class ReverseReplay:
@@ -52,16 +110,16 @@ class ReverseReplay:
         self,
         horizon: int = 24,
         *,
-        negate: Sequence[int] = (0, 1, 2, 3, 4, 5),
-        gripper_index: int | None = 6,
+        negate: Sequence[int] = DELTA_DIMS,
+        gripper_index: int | None = GRIPPER_INDEX,
         gripper: GripperReplay = "hold",
-        open_value: float = -1.0,
+        open_value: float = GRIPPER_OPEN,
     ) -> None:
         self.horizon = check_int("horizon", horizon, 1)
         self.negate = tuple(check_int("negate", i, 0) for i in negate)
         self.gripper_index = None if gripper_index is None else check_int("gripper_index", gripper_index, 0)
-        if gripper not in _GRIPPER_MODES:
-            raise ConfigError("gripper", gripper, f"must be one of {', '.join(_GRIPPER_MODES)}")
+        if gripper not in GRIPPER_MODES:
+            raise ConfigError("gripper", gripper, f"must be one of {', '.join(GRIPPER_MODES)}")
         if self.gripper_index is not None and self.gripper_index in self.negate:
             raise ConfigError("gripper_index", gripper_index, "must not also be in negate")
         if not math.isfinite(open_value):
@@ -111,24 +169,14 @@ class ReverseReplay:
         return len(self._actions)
 
     def recovery_actions(self) -> tuple[Action, ...]:
-        """The actions that undo the recorded motion (newest first, deltas negated)."""
-        recorded = list(self._actions)
-        if not recorded:
-            return ()
-        g = self.gripper_index
-        last_grip = recorded[-1][g] if g is not None else 0.0
-        out = []
-        for action in reversed(recorded):
-            row = list(action)
-            for i in self.negate:
-                row[i] = -row[i]
-            if g is not None:
-                if self.gripper == "hold":
-                    row[g] = last_grip
-                elif self.gripper == "open":
-                    row[g] = self.open_value
-            out.append(tuple(row))
-        return tuple(out)
+        """The actions that undo the recorded motion: :func:`reverse_motion` of them."""
+        return reverse_motion(
+            self._actions,
+            negate=self.negate,
+            gripper_index=self.gripper_index,
+            gripper=self.gripper,
+            open_value=self.open_value,
+        )
 
     def state_dict(self) -> dict[str, Any]:
         """The recorded actions as plain data."""

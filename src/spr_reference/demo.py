@@ -49,6 +49,7 @@ import time
 from pathlib import Path
 from typing import Any, Final
 
+from progress_monitor import REWIND_INSTRUCTION
 from progress_monitor.atomic import atomic_path, atomic_write
 from spr_reference.demo_scenarios import (
     CHECKPOINT_DEMO,
@@ -73,8 +74,9 @@ _log = logging.getLogger("spr.demo")
 
 
 def _build(kind: str, setup: DemoSetup) -> tuple[Any, Any, str]:
+    from spr_reference.expert import ExpertConfig, ScriptedExpert
     from spr_reference.model.checkpoint_files import checkpoint_model_config
-    from spr_reference.sim import EnvConfig, ExpertConfig, ScriptedExpert, make_env
+    from spr_reference.sim import EnvConfig, make_env
 
     path = demo_checkpoint(setup.task)
     wrist = kind == "checkpoint" and bool(checkpoint_model_config(path).get("wrist", False))
@@ -196,7 +198,7 @@ def run_demo(
         else f"config {monitor_config}"
     )
     from spr_reference.eval.episode import write_episode_log
-    from spr_reference.sim import run_episode
+    from spr_reference.loop import run_episode
     from spr_reference.viz import FrameCapture, save_rerun, save_video
 
     start = time.perf_counter()
@@ -267,7 +269,7 @@ def format_report(report: dict[str, Any]) -> str:
     w = report["with_monitor"]
     monitor = report.get("monitor", "ProgressMonitor preset 'paper'").removeprefix("ProgressMonitor ")
     counts = "".join(
-        "R" if i == "return to initial position" else str(c)
+        "R" if i == REWIND_INSTRUCTION else str(c)
         for c, i in zip(w["counts"], w["instructions"], strict=True)
     )
     fault = report["fault"]

@@ -79,7 +79,7 @@ class DemoSetup:
 
     def fault(self) -> Any:
         """The harness fault spec."""
-        from spr_reference.sim import DropObject, Trigger
+        from spr_reference.conditions import DropObject, Trigger
 
         return DropObject(trigger=Trigger(on=self.trigger, delay=self.delay), duration=self.duration)
 

@@ -118,8 +118,9 @@ def record_libero_demo(
     env: Any, init_state: int, *, max_steps: int | None = None, faults: tuple = ()
 ) -> LiberoDemo:
     """One scripted-expert demo recorded as LIBERO's release stores it."""
-    from spr_reference.sim import ScriptedExpert, run_episode
-    from spr_reference.sim.expert import ExpertConfig
+    from spr_reference.expert import ScriptedExpert
+    from spr_reference.expert.scripted import ExpertConfig
+    from spr_reference.loop import run_episode
 
     recorder = LiberoRecorder()
     expert = ScriptedExpert(env, ExpertConfig(chunk_size=1))
@@ -162,9 +163,9 @@ def regenerate_no_noops(env: Any, raw: LiberoDemo, size: int = 256) -> LiberoDem
 
 def make_datasets(root: Path) -> dict[str, Any]:
     """The four datasets under ``root`` and the demos they hold (with their test extras)."""
+    from spr_reference.conditions.faults import DropObject, Trigger
     from spr_reference.sim import make_env
     from spr_reference.sim.env import EnvConfig
-    from spr_reference.sim.faults import DropObject, Trigger
     from spr_reference.sim.tasks import get_task
 
     spec = get_task(TASK)

@@ -18,7 +18,7 @@ pytest.importorskip("h5py")
 
 
 def _write_demos(path: Path, *, images: bool = True) -> Path:
-    from spr_reference.sim.recording import DemoWriter
+    from spr_reference.demos.recording import DemoWriter
 
     settings = {"task": {"family": "robosuite", "env_class": "Stack", "name": "stack"}}
     with DemoWriter(

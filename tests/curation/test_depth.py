@@ -195,7 +195,7 @@ def test_grid_codes_have_grid_squared_entries(grid: int, height: int, width: int
 
 def _demo_file(path: Path, *, depth: bool) -> Path:
     pytest.importorskip("h5py")
-    from spr_reference.sim.recording import DEPTH_KEY, WRIST_KEY, DemoWriter
+    from spr_reference.demos.recording import DEPTH_KEY, WRIST_KEY, DemoWriter
 
     settings = {"task": {"family": "robosuite", "env_class": "Stack", "name": "stack"}}
     with DemoWriter(path, task="stack", instruction="stack the cubes", env_args=settings) as w:

@@ -22,7 +22,7 @@ pytestmark = pytest.mark.sim
 
 
 def test_hdf5_episodes(sim_demos: Path) -> None:
-    from spr_reference.sim.recording import read_demos
+    from spr_reference.demos.recording import read_demos
 
     demos = read_demos(sim_demos).demos
     episodes = read_hdf5_episodes(sim_demos)
@@ -38,8 +38,8 @@ def test_hdf5_episodes(sim_demos: Path) -> None:
 
 
 def test_projection_matrix_reproduces_the_recorded_track(sim_demos: Path) -> None:
+    from spr_reference.demos.recording import read_demos
     from spr_reference.sim.env import EnvConfig, make_env
-    from spr_reference.sim.recording import read_demos
 
     demo = read_demos(sim_demos).demos[0]
     env = make_env("lift", EnvConfig(image_size=128))

@@ -70,12 +70,12 @@ def test_a_torn_last_line_is_ignored_and_the_episode_rerun(tmp_path: Path) -> No
 def test_a_crashed_episode_is_recorded_with_its_error(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import spr_reference.sim as sim
+    import spr_reference.loop as loop
 
     def boom(*args: object, **kwargs: object) -> None:
         raise RuntimeError("simulated crash")
 
-    monkeypatch.setattr(sim, "run_episode", boom)
+    monkeypatch.setattr(loop, "run_episode", boom)
     (job,) = plan_jobs(_config(tmp_path, suites=["nominal"], policies=["expert"]))
     record = run_job(job)
     assert record["status"] == "crashed"

@@ -12,7 +12,8 @@ from spr_reference.model.decoding import decode_answer, greedy_decode
 from spr_reference.model.errors import TokenizerError
 from spr_reference.model.grammar import AnswerSpec, Grammar
 from spr_reference.model.network import SPRNet
-from spr_reference.model.tokenizer import AT, BOS, END, EOS, SPRTokenizer
+from spr_reference.model.tokenizer import SPRTokenizer
+from spr_reference.model.vocab import AT, BOS, END, EOS
 
 from ._helpers import TINY
 

@@ -49,7 +49,7 @@ def test_policy_returns_text_plan_and_unnormalised_actions(trained: Path, sample
 
 
 def test_policy_fits_the_harness_runner_split(trained: Path, samples: list[Sample]) -> None:
-    runner = pytest.importorskip("spr_reference.sim.runner")
+    runner = pytest.importorskip("spr_reference.loop.runner")
     out = SPRPolicy.from_checkpoint(trained, threads=1)(samples[1].image, "return to initial position")
     answer, chunk, text = runner._split(out)
     assert chunk.shape == (TINY.answer.chunk, 7) and answer is out.plan

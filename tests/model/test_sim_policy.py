@@ -17,9 +17,9 @@ if importlib.util.find_spec("robosuite") is None or importlib.util.find_spec("li
 def test_policy_runs_closed_loop_in_lift(trained: Path) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from progress_monitor import ProgressMonitor
+    from spr_reference.loop.runner import run_episode
     from spr_reference.model.policy import SPRPolicy
     from spr_reference.sim.env import EnvConfig, make_env
-    from spr_reference.sim.runner import run_episode
 
     env = make_env("lift", EnvConfig(image_size=96))
     try:
@@ -38,9 +38,9 @@ def test_the_log_holds_the_models_decoded_text_and_the_monitors_reading(
     os.environ.setdefault("MUJOCO_GL", "egl")
     from progress_monitor import MonitorConfig, ProgressMonitor, iter_episodes, parse_plan
     from spr_reference.eval.episode import write_episode_log
+    from spr_reference.loop.runner import run_episode
     from spr_reference.model.policy import SPRPolicy
     from spr_reference.sim.env import EnvConfig, make_env
-    from spr_reference.sim.runner import run_episode
 
     policy = SPRPolicy.from_checkpoint(trained, threads=1)
     outputs = []

@@ -30,7 +30,7 @@ def write_demo_file(
     path: Path, demos: int = 2, *, env_args: dict[str, Any] | None = None, images: int = 0
 ) -> Path:
     """A valid spr-demos file of ``demos`` lift demos."""
-    from spr_reference.sim.recording import DemoWriter
+    from spr_reference.demos.recording import DemoWriter
 
     settings = (
         env_args

@@ -14,8 +14,8 @@ import pytest
 
 h5py = pytest.importorskip("h5py")
 
-from spr_reference.sim.hdf5_checks import memory_bound  # noqa: E402
-from spr_reference.sim.recording import DemoFileError, read_demos  # noqa: E402
+from spr_reference.demos.hdf5_checks import memory_bound  # noqa: E402
+from spr_reference.demos.recording import DemoFileError, read_demos  # noqa: E402
 
 from ._files import write_demo_file  # noqa: E402
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from progress_monitor import ProgressMonitor
+from progress_monitor import REWIND_INSTRUCTION, ProgressMonitor
+from spr_reference.conditions.faults import DropObject, Trigger
+from spr_reference.expert.scripted import ExpertConfig, ScriptedExpert
+from spr_reference.loop.runner import run_episode
 from spr_reference.sim.env import EnvConfig, make_env
-from spr_reference.sim.expert import REWIND_INSTRUCTION, ExpertConfig, ScriptedExpert
-from spr_reference.sim.faults import DropObject, Trigger
-from spr_reference.sim.runner import run_episode
 
 pytestmark = pytest.mark.sim
 

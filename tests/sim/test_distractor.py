@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
+from spr_reference.conditions.perturbations import Distractor, ObjectLayout, PerturbationSet, SurfaceTexture
 from spr_reference.sim.env import EnvConfig, SimEnv, make_env
-from spr_reference.sim.perturbations import Distractor, ObjectLayout, PerturbationSet, SurfaceTexture
 from spr_reference.sim.state_map import ModelLayout, StateMap
 
 pytestmark = pytest.mark.sim
@@ -102,8 +102,8 @@ def test_layout_and_distractor_compose(env: SimEnv) -> None:
 
 @pytest.mark.parametrize("state", [0, 9])
 def test_expert_still_lifts_the_cube(env: SimEnv, state: int) -> None:
-    from spr_reference.sim.expert import ScriptedExpert
-    from spr_reference.sim.runner import run_episode
+    from spr_reference.expert.scripted import ScriptedExpert
+    from spr_reference.loop.runner import run_episode
 
     env.set_perturbations(PerturbationSet(seed=state, items=(Distractor(),)))
     result = run_episode(env, ScriptedExpert(env), init_state=state, render=False)

@@ -7,10 +7,10 @@ import itertools
 import numpy as np
 import pytest
 
-from progress_monitor import Plan, format_plan, parse_plan
+from progress_monitor import REWIND_INSTRUCTION, Plan, format_plan, parse_plan
+from spr_reference.expert.scripted import ExpertConfig, ScriptedExpert, describe
+from spr_reference.loop.runner import run_episode
 from spr_reference.sim.env import EnvConfig, SimEnv, make_env
-from spr_reference.sim.expert import REWIND_INSTRUCTION, ExpertConfig, ScriptedExpert, describe
-from spr_reference.sim.runner import run_episode
 
 pytestmark = pytest.mark.sim
 

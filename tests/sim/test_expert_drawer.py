@@ -8,9 +8,9 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from spr_reference.sim.clearance import exit_offset, hull, polygon_gap, scene_prisms
+from spr_reference.expert.clearance import exit_offset, hull, polygon_gap, scene_prisms
+from spr_reference.expert.scripted import ExpertConfig, Phase, ScriptedExpert
 from spr_reference.sim.env import EnvConfig, SimEnv, make_env
-from spr_reference.sim.expert import ExpertConfig, Phase, ScriptedExpert
 
 pytestmark = pytest.mark.sim
 

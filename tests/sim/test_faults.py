@@ -8,10 +8,17 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
+from spr_reference.conditions.faults import (
+    BlockArm,
+    DropObject,
+    FaultSpecAdapter,
+    KnockObject,
+    PushArm,
+    Trigger,
+)
+from spr_reference.expert.scripted import ExpertConfig, ScriptedExpert
+from spr_reference.loop.runner import EpisodeResult, run_episode
 from spr_reference.sim.env import EnvConfig, SimEnv, make_env
-from spr_reference.sim.expert import ExpertConfig, ScriptedExpert
-from spr_reference.sim.faults import BlockArm, DropObject, FaultSpecAdapter, KnockObject, PushArm, Trigger
-from spr_reference.sim.runner import EpisodeResult, run_episode
 
 pytestmark = pytest.mark.sim
 

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from spr_reference.sim.env import SimEnv
-from spr_reference.sim.perturbations import (
+from spr_reference.conditions.perturbations import (
     CameraPose,
     Distractor,
     ImageBlur,
@@ -19,6 +18,7 @@ from spr_reference.sim.perturbations import (
     SurfaceColor,
     SurfaceTexture,
 )
+from spr_reference.sim.env import SimEnv
 
 pytestmark = pytest.mark.sim
 

@@ -7,9 +7,10 @@ import re
 import numpy as np
 import pytest
 
+from spr_reference.conditions.perturbations import PerturbationSet, SurfaceColor, SurfaceTexture
+from spr_reference.conditions.textures import PATTERNS, procedural_texture
 from spr_reference.sim.env import SimEnv
-from spr_reference.sim.perturbations import PerturbationSet, SurfaceColor, SurfaceTexture
-from spr_reference.sim.textures import PATTERNS, TextureStore, procedural_texture, surface_textures
+from spr_reference.sim.textures import TextureStore, surface_textures
 
 pytestmark = pytest.mark.sim
 

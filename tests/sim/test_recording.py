@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from spr_reference.cli import main
+from spr_reference.demos.recording import DemoFileError, DemoWriter, read_demos
 from spr_reference.sim.env import SimEnv
-from spr_reference.sim.recording import DemoFileError, DemoWriter, read_demos
 
 pytestmark = pytest.mark.sim
 

@@ -11,9 +11,7 @@ import numpy as np
 import pytest
 
 from spr_reference.cli import main
-from spr_reference.sim.camera import render_with_depth
-from spr_reference.sim.env import SimEnv
-from spr_reference.sim.recording import (
+from spr_reference.demos.recording import (
     DEPTH_KEY,
     IMAGE_KEY,
     WRIST_CAMERA,
@@ -23,6 +21,8 @@ from spr_reference.sim.recording import (
     DemoWriter,
     read_demos,
 )
+from spr_reference.sim.camera import render_with_depth
+from spr_reference.sim.env import SimEnv
 
 SIZE = 64
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from spr_reference.sim import Distractor, PerturbationSet
+from spr_reference.conditions import Distractor, PerturbationSet
 from spr_reference.sim.env import EnvConfig, make_env
 
 pytestmark = pytest.mark.sim

@@ -7,9 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from progress_monitor import REWIND_INSTRUCTION
+from spr_reference.expert.scripted import ExpertConfig, ScriptedExpert
+from spr_reference.loop.runner import run_episode
 from spr_reference.sim.env import Observation, SimEnv
-from spr_reference.sim.expert import REWIND_INSTRUCTION, ExpertConfig, ScriptedExpert
-from spr_reference.sim.runner import run_episode
 
 pytestmark = pytest.mark.sim
 

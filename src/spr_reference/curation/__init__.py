@@ -39,7 +39,7 @@ from spr_reference.curation.pipeline import CuratedEpisode, CurationPipeline, Cu
 from spr_reference.curation.preview import draw_plan, write_previews
 from spr_reference.curation.records import Record, RecordDataset, WriteSummary, iter_records, write_records
 from spr_reference.curation.regrasp import RegraspSegmenter
-from spr_reference.curation.rewind import RewindConfig, reverse_actions
+from spr_reference.curation.rewind import RewindDataConfig, reverse_actions
 from spr_reference.curation.segmentation import GripperSegmenter, Retry, Segment, Segmenter
 from spr_reference.curation.smoothing import (
     JumpOutlierFilter,
@@ -80,7 +80,7 @@ __all__ = [
     "RecordDataset",
     "RegraspSegmenter",
     "Retry",
-    "RewindConfig",
+    "RewindDataConfig",
     "Segment",
     "SegmentMedianFilter",
     "Segmenter",

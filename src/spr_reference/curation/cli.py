@@ -73,9 +73,10 @@ def add_curate_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--no-rewind", action="store_true", help="no rewind data")
     p.add_argument(
         "--rewind-gripper",
-        choices=("open", "reverse"),
+        choices=("open", "reverse", "hold"),
         default="open",
-        help="rewind gripper command: held open, or the reversed commands (default open)",
+        help="rewind gripper command: held open, each frame's forward command, or the last forward "
+        "command held (default open)",
     )
     p.add_argument(
         "--depth-grid",
@@ -123,7 +124,7 @@ def build_pipeline(args: argparse.Namespace, episodes: list[Any]) -> Any:
     from spr_reference.curation.labels import LabelConfig
     from spr_reference.curation.pipeline import CurationPipeline
     from spr_reference.curation.regrasp import RegraspSegmenter
-    from spr_reference.curation.rewind import RewindConfig
+    from spr_reference.curation.rewind import RewindDataConfig
     from spr_reference.curation.segmentation import GripperSegmenter
     from spr_reference.curation.smoothing import JumpOutlierFilter, SegmentMedianFilter, compose
     from spr_reference.curation.track import ImageTrack, ProjectedTrack, TemplateLocator
@@ -153,7 +154,7 @@ def build_pipeline(args: argparse.Namespace, episodes: list[Any]) -> Any:
         track_source=track,
         smoother=compose([JumpOutlierFilter(), SegmentMedianFilter(args.median_window)]),
         labels=labels,
-        rewind=None if args.no_rewind else RewindConfig(gripper=args.rewind_gripper),
+        rewind=None if args.no_rewind else RewindDataConfig(gripper=args.rewind_gripper),
         depth=DepthCodes(args.depth_grid, *args.depth_range) if args.depth_grid else None,
     )
 
@@ -236,7 +237,7 @@ def run_curate(args: argparse.Namespace) -> int:
     from spr_reference.curation.hdf5 import read_hdf5_episodes
     from spr_reference.curation.preview import write_previews
     from spr_reference.curation.records import RecordDataset, write_records
-    from spr_reference.sim.recording import DemoFileError
+    from spr_reference.demos.recording import DemoFileError
 
     try:
         if wants_sources(args):  # LIBERO, no-noops or LeRobot input, or SPRVLA output

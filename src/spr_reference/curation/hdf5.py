@@ -1,7 +1,7 @@
 """Harness HDF5 demonstrations as :class:`~spr_reference.curation.episode.Episode` values.
 
-Reading and validation are the harness's own (:func:`spr_reference.sim.recording.read_demos`);
-this module only maps a validated :class:`~spr_reference.sim.recording.Demo` onto an episode:
+Reading and validation are the harness's own (:func:`spr_reference.demos.recording.read_demos`);
+this module only maps a validated :class:`~spr_reference.demos.recording.Demo` onto an episode:
 grip pixels from ``obs/grip_pixel`` (``-1`` = off-screen becomes NaN), frames from
 ``obs/agentview_image``, metric depth maps from ``obs/agentview_depth`` (as stored, float16) and wrist frames
 from ``obs/eye_in_hand_image`` when recorded, the gripper signal from the gripper command ``actions[:, 6]``,
@@ -85,7 +85,7 @@ def task_structure_from_bddl(text: str) -> TaskStructure | None:
     match = _GOAL_SECTION.search(text)
     if match is None:
         return None
-    from spr_reference.sim.expert import describe  # the harness's own object naming
+    from spr_reference.expert.scripted import describe  # the harness's own object naming
 
     goals: list[GoalSpec] = []
     for name, args in _PREDICATE.findall(match.group(1)):
@@ -102,7 +102,7 @@ def episode_from_demo(
     demo: Any, *, task: TaskStructure | None, source: str = "", task_name: str = ""
 ) -> Episode:
     """An episode from a harness ``Demo`` (see the module docstring for the mapping)."""
-    from spr_reference.sim.recording import DEPTH_KEY, IMAGE_KEY, WRIST_KEY
+    from spr_reference.demos.recording import DEPTH_KEY, IMAGE_KEY, WRIST_KEY
 
     pixels = np.asarray(demo.obs["grip_pixel"], dtype=np.float64)
     pixels[(pixels < 0).any(axis=1)] = np.nan
@@ -125,9 +125,9 @@ def read_hdf5_episodes(path: str | os.PathLike[str], *, include_failed: bool = F
     """Every demo of a harness file as an episode (``/failed`` ones too when asked).
 
     Raises:
-        spr_reference.sim.recording.DemoFileError: the file is missing or not a valid demo file.
+        spr_reference.demos.recording.DemoFileError: the file is missing or not a valid demo file.
     """
-    from spr_reference.sim.recording import read_demos
+    from spr_reference.demos.recording import read_demos
 
     demo_file = read_demos(path)
     task = task_structure_from_settings(demo_file.env_args)

@@ -34,7 +34,7 @@ from spr_reference.curation.regrasp import (
     labels_with_retries,
     retry_boundaries,
 )
-from spr_reference.curation.rewind import RewindConfig, rewind_labels
+from spr_reference.curation.rewind import RewindDataConfig, rewind_labels
 from spr_reference.curation.segmentation import Segment, Segmenter, check_segments
 from spr_reference.curation.smoothing import (
     JumpOutlierFilter,
@@ -177,7 +177,7 @@ class CurationPipeline:
     track_source: TrackSource = field(default_factory=ProjectedTrack)
     smoother: TrackSmoother = field(default_factory=default_smoother)
     labels: LabelConfig = field(default_factory=LabelConfig)
-    rewind: RewindConfig | None = field(default_factory=RewindConfig)
+    rewind: RewindDataConfig | None = field(default_factory=RewindDataConfig)
     depth: DepthCodes | None = field(default_factory=DepthCodes)
 
     def curate(self, episode: Episode) -> CuratedEpisode:

@@ -7,8 +7,12 @@ undoes the forward action that led into that frame: ``-a[e - i - 1]`` for transl
 default: the first subtask is the approach to the first grasp, so the forward commands there were
 open anyway except at the closing frame itself, and a rewind is triggered after a failure, when the
 robot should let go of what it holds rather than re-grasp on the way back (the harness's expert
-opens the gripper on the rewind instruction too). ``gripper="reverse"`` keeps the reversed
-forward commands instead.
+opens the gripper on the rewind instruction too). ``gripper="reverse"`` keeps the forward command
+of each frame shown; ``"hold"`` holds the last forward command (the one into the completion frame).
+
+The reversal is the core's :func:`progress_monitor.reverse_motion`, the same one
+:class:`progress_monitor.ReverseReplay` backs a robot out with: the same delta dimensions negated,
+the same gripper modes (:data:`progress_monitor.GripperReplay`), the same open value.
 
 Labels come from the same label code: the trajectory leads to the last reversed frame (the initial
 position); count and remaining subtasks are those of the forward frames shown (every subtask is
@@ -18,56 +22,63 @@ still ahead there).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Final, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor import REWIND_INSTRUCTION
+from progress_monitor import GRIPPER_INDEX, GRIPPER_OPEN, REWIND_INSTRUCTION, GripperReplay, reverse_motion
 from spr_reference.curation.labels import FrameLabels, LabelConfig, compute_labels
 
-__all__ = ["RewindConfig", "reverse_actions", "rewind_labels"]
+__all__ = ["RewindDataConfig", "reverse_actions", "rewind_labels"]
+
+_GRIPPER_MODES: Final = get_args(GripperReplay)
 
 
 @dataclass(frozen=True, slots=True)
-class RewindConfig:
+class RewindDataConfig:
     """How rewind data is made.
 
     Args:
         instruction: the rewind instruction.
-        gripper: ``"open"`` (hold ``open_value``) or ``"reverse"`` (the reversed forward commands).
+        gripper: ``"open"`` (``open_value`` throughout), ``"reverse"`` (each frame's forward
+            command) or ``"hold"`` (the last forward command), the core's :data:`GripperReplay`.
         open_value: the gripper command that opens (``-1`` in robosuite).
 
     Example:
-        >>> RewindConfig().instruction
+        >>> RewindDataConfig().instruction
         'return to initial position'
     """
 
     instruction: str = REWIND_INSTRUCTION
-    gripper: Literal["open", "reverse"] = "open"
-    open_value: float = -1.0
+    gripper: GripperReplay = "open"
+    open_value: float = GRIPPER_OPEN
 
     def __post_init__(self) -> None:
-        if self.gripper not in ("open", "reverse"):
-            raise ValueError(f"gripper must be 'open' or 'reverse', actual value: {self.gripper!r}")
+        if self.gripper not in _GRIPPER_MODES:
+            modes = ", ".join(map(repr, _GRIPPER_MODES))
+            raise ValueError(f"gripper must be one of {modes}, actual value: {self.gripper!r}")
 
 
-def reverse_actions(actions: NDArray[np.float64], end: int, config: RewindConfig) -> NDArray[np.float64]:
+def reverse_actions(actions: NDArray[np.float64], end: int, config: RewindDataConfig) -> NDArray[np.float64]:
     """The ``(end + 1, 7)`` actions of frames ``end, end - 1, ..., 0`` played backwards.
 
     Example:
         >>> a = np.c_[np.arange(3.0)[:, None].repeat(6, 1), [1.0, 1.0, 1.0]]
-        >>> reverse_actions(a, 2, RewindConfig())[:, [0, 6]].tolist()
+        >>> reverse_actions(a, 2, RewindDataConfig())[:, [0, 6]].tolist()
         [[-1.0, -1.0], [-0.0, -1.0], [0.0, -1.0]]
     """
     actions = np.asarray(actions, dtype=np.float64)
-    source = np.arange(end, -1, -1)
     out = np.zeros((end + 1, 7))
-    out[:-1, :6] = -actions[source[:-1] - 1, :6]
+    if end > 0:  # reversed frame i undoes a[end - i - 1], the move into the frame it shows
+        out[:-1] = reverse_motion(actions[:end], gripper=config.gripper, open_value=config.open_value)
+    g = GRIPPER_INDEX
     if config.gripper == "open":
-        out[:, 6] = config.open_value
-    else:
-        out[:, 6] = actions[source, 6]
+        out[:, g] = config.open_value
+    elif config.gripper == "reverse":
+        out[:, g] = actions[end::-1, g]  # the forward command of the frame shown
+    else:  # "hold": the last forward command, the start frame included
+        out[:, g] = actions[max(end - 1, 0), g]
     return out
 
 
@@ -77,7 +88,7 @@ def rewind_labels(
     descriptions: tuple[str | None, ...],
     actions: NDArray[np.float64],
     label_config: LabelConfig,
-    config: RewindConfig,
+    config: RewindDataConfig,
 ) -> FrameLabels | None:
     """Labels of the rewind frames of one demonstration, or ``None`` if it has no subtask."""
     ends = np.asarray(ends, dtype=np.int64)

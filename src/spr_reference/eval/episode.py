@@ -140,15 +140,15 @@ def write_episode_log(
 ) -> Path:
     """Write one episode's per-query log (``progress-monitor replay`` reads it) and return its path.
 
-    Each query records the model's own text (``QueryRecord.text``: for the SPR model its decoded
+    Each query records the model's own text (``QueryTrace.text``: for the SPR model its decoded
     answer with ``<ACT_k>`` action tokens; ``None`` for a policy that answers with a plan) and the
-    plan the monitor read (``QueryRecord.plan``, i.e. ``Decision.plan``), never a re-formatted text.
+    plan the monitor read (``QueryTrace.plan``, i.e. ``Decision.plan``), never a re-formatted text.
 
     Args:
         path: the JSONL file (written atomically by :class:`progress_monitor.RolloutLogWriter`).
         episode_id: the episode id in the log.
         instruction: the task instruction.
-        result: the :class:`~spr_reference.sim.EpisodeResult`.
+        result: the :class:`~spr_reference.loop.EpisodeResult`.
         meta: stored in the log header.
         extra: stored with the episode's outcome.
     """
@@ -184,7 +184,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         from progress_monitor import MonitorConfig
         from spr_reference.eval.policies import resolve_policy
         from spr_reference.eval.suites import suite_setup
-        from spr_reference.sim import run_episode
+        from spr_reference.loop import run_episode
 
         setup = suite_setup(job.suite, job.task, episode=job.episode, seed=job.seed)
         named = {}

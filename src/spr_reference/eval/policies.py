@@ -132,7 +132,7 @@ class PolicySpec:
     def build_policy(self, env: Any, *, chunk: int = 8) -> Any:
         """Build the policy for ``env`` (the expert needs it; a checkpoint loads with one torch thread)."""
         if self.kind == "expert":
-            from spr_reference.sim import ExpertConfig, ScriptedExpert
+            from spr_reference.expert import ExpertConfig, ScriptedExpert
 
             return ScriptedExpert(env, ExpertConfig(chunk_size=chunk))
         from spr_reference.model import SPRPolicy

@@ -3,7 +3,7 @@
 Our perturbation suites (after LIBERO-Plus' dimensions) map to the harness's seeded specs:
 
 =================  ============================================================================
-suite              harness specs (``spr_reference.sim.perturbations`` / ``faults``)
+suite              harness specs (``spr_reference.conditions.perturbations`` / ``faults``)
 =================  ============================================================================
 ``nominal``        nothing
 ``camera``         ``CameraPose(max_yaw_deg=10, max_pitch_deg=5, distance_scale=(0.95, 1.05))``
@@ -72,7 +72,7 @@ class SuiteSetup:
 
 def _perturb(factory: Callable[[], Any]) -> Callable[[int, int], tuple[Any, tuple[Any, ...]]]:
     def make(episode: int, seed: int) -> tuple[Any, tuple[Any, ...]]:
-        from spr_reference.sim import PerturbationSet
+        from spr_reference.conditions import PerturbationSet
 
         return PerturbationSet(seed=seed, items=[factory()]), ()
 
@@ -81,7 +81,7 @@ def _perturb(factory: Callable[[], Any]) -> Callable[[int, int], tuple[Any, tupl
 
 def _faults(kinds: tuple[str, ...]) -> Callable[[int, int], tuple[Any, tuple[Any, ...]]]:
     def make(episode: int, seed: int) -> tuple[Any, tuple[Any, ...]]:
-        from spr_reference.sim import BlockArm, DropObject, KnockObject, PushArm, Trigger
+        from spr_reference.conditions import BlockArm, DropObject, KnockObject, PushArm, Trigger
 
         specs = {
             "drop": lambda: DropObject(trigger=Trigger(on="grasped", delay=3), duration=25),
@@ -95,7 +95,7 @@ def _faults(kinds: tuple[str, ...]) -> Callable[[int, int], tuple[Any, tuple[Any
 
 
 def _sim_specs() -> dict[str, Callable[[int, int], tuple[Any, tuple[Any, ...]]]]:
-    from spr_reference.sim.perturbations import (
+    from spr_reference.conditions.perturbations import (
         CameraPose,
         Distractor,
         ImageBlur,

@@ -32,7 +32,7 @@ import torch.nn.functional as F
 
 from spr_reference.model.config import AugmentConfig
 from spr_reference.model.grammar import AFTER_POS, AFTER_TRAJ, GX, GY, PX, PY, TX, TY
-from spr_reference.model.tokenizer import NUM_BASE
+from spr_reference.model.vocab import NUM_BASE
 
 __all__ = ["augment_batch", "step_generator"]
 

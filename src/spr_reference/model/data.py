@@ -17,7 +17,7 @@ from typing import Any, Final, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor import Plan, Point, Subtask
+from progress_monitor import REWIND_INSTRUCTION, Plan, Point, Subtask
 from spr_reference.model.errors import ModelError
 
 __all__ = [
@@ -206,8 +206,8 @@ def synthetic_samples(
                  Subtask("place it on the pad", Point(*map(int, pad)))]  # fmt: skip
         if rewind:
             instruction, goals = (
-                "return to initial position",
-                [Subtask("return to initial position", Point(128, 128))],
+                REWIND_INSTRUCTION,
+                [Subtask(REWIND_INSTRUCTION, Point(128, 128))],
             )
         else:
             instruction = f"put the {colour} cube on the pad"

@@ -28,7 +28,7 @@ import torch.nn.functional as F
 
 from spr_reference.model.grammar import COUNT, Grammar, TokenSet
 from spr_reference.model.network import KVCache, SPRNet
-from spr_reference.model.tokenizer import BOS, EOS
+from spr_reference.model.vocab import BOS, EOS
 
 __all__ = ["DecodedAnswer", "decode_answer", "greedy_decode"]
 

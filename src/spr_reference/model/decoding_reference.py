@@ -36,7 +36,7 @@ from spr_reference.model.grammar import (
     GrammarState,
 )
 from spr_reference.model.network import SPRNet
-from spr_reference.model.tokenizer import AT, BOS, END, EOS, ROW
+from spr_reference.model.vocab import AT, BOS, END, EOS, ROW
 
 __all__ = ["reference_decode_answer", "reference_forced", "reference_mask"]
 

@@ -30,7 +30,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from progress_monitor import description_problem
 from spr_reference.model.errors import TokenizerError
-from spr_reference.model.tokenizer import (
+from spr_reference.model.tokenizer import SPRTokenizer
+from spr_reference.model.vocab import (
     ACT_BASE,
     AT,
     BOS,
@@ -41,7 +42,6 @@ from spr_reference.model.tokenizer import (
     NUM_BASE,
     ROW,
     TEXT_BASE,
-    SPRTokenizer,
 )
 
 __all__ = ["N_SLOTS", "AnswerSpec", "Grammar", "GrammarState", "TokenSet"]

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Any, Final, Protocol
 
 from progress_monitor import Plan, PlanError, Point, Subtask, format_plan
 from spr_reference.model.errors import TokenizerError
-from spr_reference.model.tokenizer import (
+from spr_reference.model.vocab import (
     ACT_BASE,
     AT,
     BOS,
@@ -22,11 +22,20 @@ from spr_reference.model.tokenizer import (
     N_NUMBERS,
     NUM_BASE,
     ROW,
-    SPRTokenizer,
     action_sentence,
 )
 
-__all__ = ["Answer", "AnswerReader"]
+__all__ = ["Answer", "StructuralReader", "TextTokens"]
+
+
+class TextTokens(Protocol):
+    """What the reader needs of a tokenizer: its tokens and how text tokens read
+    (:class:`~spr_reference.model.tokenizer.SPRTokenizer`)."""
+
+    @property
+    def tokens(self) -> tuple[str, ...]: ...
+    def is_text(self, i: int) -> bool: ...
+    def text_of(self, ids: Iterable[int]) -> str: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,10 +53,10 @@ class Answer:
         return " ".join(part for part in (head, tail) if part)
 
 
-class AnswerReader:
+class StructuralReader:
     """Reads a structural id sequence back into an :class:`Answer` (the inverse of encode_plan)."""
 
-    def __init__(self, tok: SPRTokenizer, ids: Sequence[int]) -> None:
+    def __init__(self, tok: TextTokens, ids: Sequence[int]) -> None:
         self.tok = tok
         self.ids = [int(i) for i in ids]
         self.pos = 1 if self.ids[:1] == [BOS] else 0

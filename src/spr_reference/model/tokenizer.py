@@ -8,7 +8,8 @@ MolmoAct writes actions)::
     <bos> <count> 2 <goals> ▁pick ▁up ▁the ▁cube <at> 82 146 ▁lift ▁it <at> 90 40 <end>
     <traj> 128 68 92 109 <end> <actions> <row> <ACT_3> ... <ACT_254> <end> <eos>
 
-Vocabulary (ids are fixed except the learned words at the end):
+Vocabulary (ids are fixed except the learned words at the end; the layout is
+:mod:`spr_reference.model.vocab`, the reading of an id sequence :mod:`spr_reference.model.reading`):
 
 - specials ``<pad> <bos> <eos> <end> <at> <row>`` and one marker per field;
 - numbers ``0..255`` (coordinates and counts), depth codes ``<DEPTH_0..127>``, action bins
@@ -29,72 +30,37 @@ import json
 import re
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from typing import TYPE_CHECKING, Any, Final
+from typing import Any, Final
 
-from progress_monitor import BIN_CENTERS, ActionDecoder, Plan, PlanError, format_plan, parse_plan
+from progress_monitor import BIN_CENTERS, ActionDecoder, Plan, PlanError, parse_plan
 from spr_reference.model.errors import TokenizerError
+from spr_reference.model.reading import Answer, StructuralReader
+from spr_reference.model.vocab import (
+    ACT_BASE,
+    AT,
+    BASE_TEXT,
+    BOS,
+    DEPTH_BASE,
+    END,
+    EOS,
+    FIELD_BASE,
+    FIELDS,
+    MAX_WORD_LENGTH,
+    N_ACTION_BINS,
+    N_DEPTH,
+    N_NUMBERS,
+    NUM_BASE,
+    ROW,
+    SPECIALS,
+    TEXT_BASE,
+    action_sentence,
+)
 
-if TYPE_CHECKING:
-    from spr_reference.model.reading import Answer
+__all__ = ["SPRTokenizer", "action_sentence", "token_to_bin"]
 
-__all__ = [
-    "ACT_BASE",
-    "AT",
-    "BOS",
-    "DEPTH_BASE",
-    "END",
-    "EOS",
-    "FIELDS",
-    "NUM_BASE",
-    "N_ACTION_BINS",
-    "PAD",
-    "ROW",
-    "TEXT_BASE",
-    "SPRTokenizer",
-    "action_sentence",
-    "token_to_bin",
-]
-
-PAD, BOS, EOS, END, AT, ROW = range(6)
-_SPECIALS: Final = ("<pad>", "<bos>", "<eos>", "<end>", "<at>", "<row>")
-FIELDS: Final = ("depth", "count", "goals", "positions", "traj", "actions")
-FIELD_BASE: Final = len(_SPECIALS)
-NUM_BASE: Final = FIELD_BASE + len(FIELDS)
-N_NUMBERS: Final = 256
-DEPTH_BASE: Final = NUM_BASE + N_NUMBERS
-N_DEPTH: Final = 128
-ACT_BASE: Final = DEPTH_BASE + N_DEPTH
-N_ACTION_BINS: Final = len(BIN_CENTERS)  # 255: bins 0..254
-TEXT_BASE: Final = ACT_BASE + N_ACTION_BINS
-MAX_WORD_LENGTH: Final = 24
-"""Longest word learned as one token; longer words are spelled."""
-
-_PRINTABLE: Final = tuple(chr(c) for c in range(0x21, 0x7F))
-_BASE_TEXT: Final = ("w:", *(f"w:{c}" for c in _PRINTABLE), *(f"c:{c}" for c in _PRINTABLE),
-                     *(f"b:{b:02x}" for b in range(256)))  # fmt: skip
 _PIECE: Final = re.compile(r"[A-Za-z]+|[0-9]+|.", re.DOTALL)
 _BIN_OF_CENTER: Final = {center: b for b, center in enumerate(BIN_CENTERS)}
 _ACT_TOKEN: Final = re.compile(r"<ACT_(\d{1,3})>\Z")
-
-
-def _action_phrase() -> str:
-    # Derived from the public formatter so the two can never drift apart.
-    text = format_plan(Plan(actions=((0.0,),)))
-    return text[: -len(" [[0.0]].")]
-
-
-ACTIONS_PHRASE: Final = _action_phrase()
-
-
-def action_sentence(bins: Sequence[Sequence[int]]) -> str:
-    """The action sentence for a chunk of bin indices: ``... is [[<ACT_3>, <ACT_9>], ...].``
-
-    Example:
-        >>> action_sentence([[0, 254]]).endswith("is [[<ACT_0>, <ACT_254>]].")
-        True
-    """
-    rows = ", ".join("[" + ", ".join(f"<ACT_{int(b)}>" for b in row) + "]" for row in bins)
-    return f"{ACTIONS_PHRASE} [{rows}]."
 
 
 def token_to_bin(token: str) -> int:
@@ -122,14 +88,14 @@ class SPRTokenizer:
     """
 
     def __init__(self, words: Sequence[str] = ()) -> None:
-        learned = [f"w:{w}" for w in words if f"w:{w}" not in _BASE_TEXT]
+        learned = [f"w:{w}" for w in words if f"w:{w}" not in BASE_TEXT]
         self.tokens: tuple[str, ...] = (
-            *_SPECIALS,
+            *SPECIALS,
             *(f"<{f}>" for f in FIELDS),
             *(str(k) for k in range(N_NUMBERS)),
             *(f"<DEPTH_{k}>" for k in range(N_DEPTH)),
             *(f"<ACT_{k}>" for k in range(N_ACTION_BINS)),
-            *_BASE_TEXT,
+            *BASE_TEXT,
             *learned,
         )
         self.words: tuple[str, ...] = tuple(t[2:] for t in learned)
@@ -288,9 +254,7 @@ class SPRTokenizer:
 
     def decode_answer(self, ids: Sequence[int]) -> Answer:
         """The plan and action bins of an id sequence (``<bos>`` optional; stops at ``<eos>``)."""
-        from spr_reference.model.reading import AnswerReader
-
-        return AnswerReader(self, ids).read()
+        return StructuralReader(self, ids).read()
 
     def decode(self, ids: Sequence[int]) -> str:
         """The canonical answer text of an id sequence."""

@@ -34,7 +34,8 @@ from spr_reference.model.data import ActionStats, Sample, check_sample, variant_
 from spr_reference.model.errors import ModelError, TokenizerError
 from spr_reference.model.grammar import ACT, COUNT, Grammar
 from spr_reference.model.network import SPRNet, resize_uint8
-from spr_reference.model.tokenizer import ACT_BASE, NUM_BASE, PAD, SPRTokenizer
+from spr_reference.model.tokenizer import SPRTokenizer
+from spr_reference.model.vocab import ACT_BASE, NUM_BASE, PAD
 
 __all__ = ["EncodedSet", "TrainResult", "encode_samples", "train"]
 

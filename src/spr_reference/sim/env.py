@@ -34,11 +34,12 @@ from spr_reference.sim.build import (
     robosuite_sample_state,
 )
 from spr_reference.sim.camera import CameraModel, ProjectedPoint, free_render_context, to_policy_image
+from spr_reference.sim.edits import SceneEdits
 from spr_reference.sim.frames import render_raw
 from spr_reference.sim.model_edits import ModelEdits
 from spr_reference.sim.observation import EnvConfig, Goal, ObjectPose, Observation
-from spr_reference.sim.perturbations import Distractor, PerturbationSet
-from spr_reference.sim.scene import SceneQueries, find_goals, find_object_bodies, mat2quat
+from spr_reference.sim.perturbable import ModelExtension, Perturbations
+from spr_reference.sim.scene import find_goals, find_object_bodies, mat2quat
 from spr_reference.sim.tasks import TaskSpec, get_task, libero_init_states
 
 __all__ = [
@@ -61,14 +62,16 @@ _global_rng_seeded = global_rng_seeded  # the name earlier releases exported fro
 ImageTransform = Callable[[NDArray[np.uint8]], NDArray[np.uint8]]
 
 
-class SimEnv(SceneQueries):
+class SimEnv(SceneEdits):
     """A harness environment: one task, cheap resets to fixed initial states, on-demand rendering.
 
     Build it with :func:`make_env`. ``reset(i)`` restores initial state ``i`` (LIBERO: the
     benchmark's 50 states; robosuite: 50 states drawn from a fixed seed) without rebuilding the
     model; ``step(action)`` never renders unless ``render=True``. Attaching perturbations with a
-    :class:`~spr_reference.sim.perturbations.Distractor` rebuilds the model once with the extra
-    objects; the initial states (of the base layout) are then mapped onto it by joint name.
+    model extension (a :class:`~spr_reference.conditions.perturbations.Distractor`) rebuilds the
+    model once with the extra objects; the initial states (of the base layout) are then mapped
+    onto it by joint name. Perturbations and faults act on it through
+    :class:`~spr_reference.sim.perturbable.PerturbationTarget`.
     """
 
     def __init__(self, task: TaskSpec, config: EnvConfig, raw: Any) -> None:
@@ -78,7 +81,7 @@ class SimEnv(SceneQueries):
         self._rs = raw.env if task.family == "libero" else raw  # the robosuite MujocoEnv
         self.base_instruction: str = task.instruction
         self.instruction: str = self.base_instruction
-        self._perturbations: PerturbationSet | None = None
+        self._perturbations: Perturbations | None = None
         self._image_specs: list[tuple[Any, np.random.Generator]] = []
         self._step = 0
         self._fixture_pose: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
@@ -254,26 +257,27 @@ class SimEnv(SceneQueries):
     # -- perturbations ---------------------------------------------------------------------------
 
     @property
-    def perturbations(self) -> PerturbationSet | None:
+    def perturbations(self) -> Perturbations | None:
         """The perturbations applied at every reset, or ``None``."""
         return self._perturbations
 
-    def set_perturbations(self, perturbations: PerturbationSet | None) -> None:
-        """Apply ``perturbations`` from the next reset on (``None``: nominal).
+    def set_perturbations(self, perturbations: Perturbations | None) -> None:
+        """Apply ``perturbations`` (a ``PerturbationSet``) from the next reset on (``None``: nominal).
 
-        A set whose :class:`~spr_reference.sim.perturbations.Distractor` differs (in shape, size,
-        count, friction or density) from the model's rebuilds the model from its MJCF with those
-        objects (about a second; LIBERO: a few); a set without one rebuilds the base model.
+        A set whose model extension (a :class:`~spr_reference.conditions.perturbations.Distractor`)
+        differs in its ``model_key`` (shape, size, count, friction, density) from the model's
+        rebuilds the model from its MJCF with those objects (about a second; LIBERO: a few); a set
+        without one rebuilds the base model.
         """
-        wanted = None if perturbations is None else perturbations.distractor
+        wanted = None if perturbations is None else perturbations.extension
         if self._edits.needs_rebuild(wanted):
             self._rebuild(wanted)
         self._perturbations = perturbations
 
-    def _rebuild(self, distractor: Distractor | None) -> None:
+    def _rebuild(self, extension: ModelExtension | None) -> None:
         _ = self.init_states  # made in (and for) the base model, before any edit
         self._sample_fixture_pose()
-        self._edits.rebuild(self._rs, distractor)
+        self._edits.rebuild(self._rs, extension)
         self._bind_model()
         if not self._closes_at_exit:
             # The new GL context would otherwise be freed after robosuite's atexit eglTerminate.
@@ -370,18 +374,6 @@ class SimEnv(SceneQueries):
             objects={name: self.object_pose(name) for name in self._object_bodies},
             grip_pixel=self.camera_model().project(eef, side, side),
         )
-
-    # -- low-level access for perturbations and faults ----------------------------------------
-
-    @property
-    def arm_qpos_index(self) -> NDArray[np.int64]:
-        """Indices of the arm joints in ``qpos``."""
-        return self._arm_qpos_idx
-
-    @property
-    def arm_qvel_index(self) -> NDArray[np.int64]:
-        """Indices of the arm joints in ``qvel``."""
-        return self._arm_qvel_idx
 
     def close(self) -> None:
         """Release the simulator and renderer (once; later calls do nothing)."""

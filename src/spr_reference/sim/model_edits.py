@@ -1,10 +1,10 @@
-"""The edits perturbations make to an env's MuJoCo model, and how they are undone.
+"""The bookkeeping of the edits perturbations make to an env's MuJoCo model, and their undoing.
 
 Two kinds: in-place edits of model fields (camera pose, lights, colours, a distractor's size and
 mass) and of textures, undone at every reset (:meth:`ModelEdits.restore`); and structural edits
-(distractor bodies with free joints), which need the model rebuilt from its MJCF
-(:meth:`ModelEdits.rebuild`) and the base layout's flattened states mapped onto it by joint name
-(:meth:`ModelEdits.expand`).
+(a :class:`~spr_reference.sim.perturbable.ModelExtension`: distractor bodies with free joints),
+which need the model rebuilt from its MJCF (:meth:`ModelEdits.rebuild`) and the base layout's
+flattened states mapped onto it by joint name (:meth:`ModelEdits.expand`).
 """
 
 from __future__ import annotations
@@ -17,12 +17,11 @@ from numpy.typing import NDArray
 
 from spr_reference.sim.build import MODEL_SEED, global_rng_seeded
 from spr_reference.sim.camera import free_render_context
-from spr_reference.sim.distractor import add_distractors, distractor_names
 from spr_reference.sim.state_map import ModelLayout, StateMap
 from spr_reference.sim.textures import TextureStore
 
 if TYPE_CHECKING:
-    from spr_reference.sim.perturbations import Distractor
+    from spr_reference.sim.perturbable import ModelExtension
 
 __all__ = ["MODEL_FIELDS", "ModelEdits"]
 
@@ -48,7 +47,7 @@ class ModelEdits:
     def __init__(self, sim: Any) -> None:
         self.base_layout: Final = ModelLayout.of(sim.model)
         self.textures: Final = TextureStore()
-        self.distractor: Distractor | None = None  # the distractors built into the model
+        self.extension: ModelExtension | None = None  # the extra bodies built into the model
         self.state_map: StateMap | None = None
         self._base_xml: str | None = None
         self._defaults: dict[str, NDArray[Any]] = {}
@@ -66,26 +65,25 @@ class ModelEdits:
 
     @property
     def distractor_bodies(self) -> tuple[str, ...]:
-        """Root bodies of the distractors in the model."""
-        count = self.distractor.count if self.distractor else 0
-        return tuple(distractor_names(k)[0] for k in range(count))
+        """Root bodies the model extension added (the distractors)."""
+        return () if self.extension is None else tuple(self.extension.bodies)
 
-    def needs_rebuild(self, distractor: Distractor | None) -> bool:
-        """Whether the model must be rebuilt to hold ``distractor`` (``None``: the base model)."""
-        return _model_key(distractor) != _model_key(self.distractor)
+    def needs_rebuild(self, extension: ModelExtension | None) -> bool:
+        """Whether the model must be rebuilt to hold ``extension`` (``None``: the base model)."""
+        return _model_key(extension) != _model_key(self.extension)
 
-    def rebuild(self, rs_env: Any, distractor: Distractor | None) -> None:
-        """Reload ``rs_env`` from its MJCF with ``distractor``'s bodies (``None``: without)."""
+    def rebuild(self, rs_env: Any, extension: ModelExtension | None) -> None:
+        """Reload ``rs_env`` from its MJCF with ``extension``'s bodies (``None``: without)."""
         if self._base_xml is None:
             self._base_xml = rs_env.model.get_xml()
-        xml = self._base_xml if distractor is None else add_distractors(self._base_xml, distractor)
+        xml = self._base_xml if extension is None else extension.edit_mjcf(self._base_xml)
         free_render_context(rs_env.sim)  # in its own GL context, before the new one is made
         with global_rng_seeded(MODEL_SEED):
             rs_env.reset_from_xml_string(xml)
         gc.collect()  # free the old renderer's GL context now, while EGL is up
         self.textures.forget()  # the new model has the original textures
-        self.distractor = distractor
-        self.state_map = None if distractor is None else StateMap(self.base_layout, rs_env.sim.model)
+        self.extension = extension
+        self.state_map = None if extension is None else StateMap(self.base_layout, rs_env.sim.model)
         self.capture(rs_env.sim)
 
     def expand(self, state: NDArray[np.float64], current: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -106,5 +104,5 @@ class ModelEdits:
             model.body_quat[dst] = quat[src]
 
 
-def _model_key(distractor: Distractor | None) -> tuple[object, ...] | None:
-    return None if distractor is None else distractor.model_key()
+def _model_key(extension: ModelExtension | None) -> tuple[object, ...] | None:
+    return None if extension is None else extension.model_key()

@@ -1,4 +1,4 @@
-"""Procedural textures, and writing them into a live MuJoCo model (the texture-swap perturbation).
+"""Writing textures into a live MuJoCo model and restoring them (the harness side of texture swaps).
 
 A texture lives in ``model.tex_data`` (``tex_height x tex_width x tex_nchannel`` bytes from
 ``tex_adr``), and the renderer keeps its own copy on the GPU from when its context was made:
@@ -6,22 +6,21 @@ A texture lives in ``model.tex_data`` (``tex_height x tex_width x tex_nchannel``
 offscreen context made current first) and keeps the originals, which :meth:`TextureStore.restore`
 writes and uploads back.
 
+The patterns themselves are drawn by :mod:`spr_reference.conditions.textures`.
+
 Example:
-    >>> image = procedural_texture("checker", 64, 64, colours, 8, rng)  # doctest: +SKIP
     >>> store.write(env.sim, surface_textures(env.sim.model, "table")[0], image)  # doctest: +SKIP
 """
 
 from __future__ import annotations
 
-from typing import Any, Final, Literal
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["PATTERNS", "Pattern", "TextureStore", "procedural_texture", "surface_textures"]
+__all__ = ["TextureStore", "surface_textures"]
 
-Pattern = Literal["checker", "stripes", "noise"]
-PATTERNS: Final[tuple[Pattern, ...]] = ("checker", "stripes", "noise")
 _ROLE_RGB: Final = 1  # mjTEXROLE_RGB: MuJoCo >= 3.2 gives each material one texture per role
 
 
@@ -47,41 +46,6 @@ def surface_textures(model: Any, surface: str) -> list[int]:
         if tex >= 0 and tex not in found:
             found.append(tex)
     return found
-
-
-def procedural_texture(
-    kind: Pattern,
-    height: int,
-    width: int,
-    colours: NDArray[np.floating[Any]],
-    cells: int,
-    rng: np.random.Generator,
-) -> NDArray[np.uint8]:
-    """A ``(height, width, 3)`` uint8 texture: two ``colours`` (rows of RGB in ``[0, 1]``) in a
-    checkerboard, stripes at a seeded angle, or blotchy noise, about ``cells`` cells across."""
-    rows, cols = np.mgrid[0:height, 0:width].astype(np.float64)
-    cell = max(width, 1) / max(cells, 1)
-    if kind == "checker":
-        weight = ((rows // cell + cols // cell) % 2).astype(np.float64)
-    elif kind == "stripes":
-        angle = rng.uniform(0.0, np.pi)
-        weight = (((rows * np.cos(angle) + cols * np.sin(angle)) // cell) % 2).astype(np.float64)
-    else:
-        coarse = rng.uniform(0.0, 1.0, size=(cells + 1, cells + 1))
-        r = rows / max(height - 1, 1) * cells
-        c = cols / max(width - 1, 1) * cells
-        r0, c0 = np.minimum(r.astype(int), cells - 1), np.minimum(c.astype(int), cells - 1)
-        fr, fc = r - r0, c - c0
-        weight = (
-            coarse[r0, c0] * (1 - fr) * (1 - fc)
-            + coarse[r0 + 1, c0] * fr * (1 - fc)
-            + coarse[r0, c0 + 1] * (1 - fr) * fc
-            + coarse[r0 + 1, c0 + 1] * fr * fc
-        )
-    pal = np.asarray(colours, dtype=np.float64).reshape(2, 3)
-    image = pal[0] * (1.0 - weight[..., None]) + pal[1] * weight[..., None]
-    out: NDArray[np.uint8] = np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8)
-    return out
 
 
 class TextureStore:

@@ -63,7 +63,7 @@ def save_rerun(
     """Write the episode to ``path`` (``.rrd``) and return it.
 
     Args:
-        result: the :class:`~spr_reference.sim.EpisodeResult`.
+        result: the :class:`~spr_reference.loop.EpisodeResult`.
         capture: the :class:`FrameCapture` hook used during the run (its images).
         path: the ``.rrd`` file to write.
         app_id: the rerun application id.

@@ -16,6 +16,7 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
+from progress_monitor import REWIND_INSTRUCTION
 from spr_reference.viz.annotate import FrameInfo
 
 __all__ = [
@@ -30,7 +31,6 @@ __all__ = [
     "query_info",
 ]
 
-REWIND = "return to initial position"
 
 FAULT_BANNERS: Final = {
     "drop_object": "gripper forced open, the object drops",
@@ -83,7 +83,7 @@ def _point(p: Any) -> tuple[int, int]:
 def query_info(
     query: Any, step: int | None = None, events: tuple[str, ...] = (), status: str | None = None
 ) -> FrameInfo:
-    """The :class:`FrameInfo` of one :class:`~spr_reference.sim.QueryRecord` (its plan, instruction, grip)."""
+    """The :class:`FrameInfo` of one :class:`~spr_reference.loop.QueryTrace` (its plan, instruction, grip)."""
     plan = query.plan
     subtasks = tuple(
         (*_point(s.point), s.description or "") for s in ((plan.subtasks or ()) if plan is not None else ())
@@ -91,7 +91,7 @@ def query_info(
     trajectory = tuple(_point(p) for p in ((plan.trajectory or ()) if plan is not None else ()))
     grip = None if query.true_grip_pixel is None else _point(query.true_grip_pixel)
     if status is None:
-        status = "rewind" if query.instruction == REWIND else "normal"
+        status = "rewind" if query.instruction == REWIND_INSTRUCTION else "normal"
     return FrameInfo(
         step=query.step if step is None else step,
         instruction=query.instruction,
@@ -129,7 +129,7 @@ def query_at(result: Any, step: int) -> int | None:
 
 
 def episode_events(result: Any) -> list[Event]:
-    """Faults, anomalies and rewind starts/ends of an :class:`~spr_reference.sim.EpisodeResult`, by step."""
+    """Faults, anomalies and rewind starts/ends of an :class:`~spr_reference.loop.EpisodeResult`, by step."""
     events = [
         Event(int(step), "fault", f"step {step}: fault {name} fired", query_at(result, int(step)))
         for name, step in result.faults
@@ -147,7 +147,7 @@ def episode_events(result: Any) -> list[Event]:
             mode = (
                 "reverse replay"
                 if getattr(d, "recovery_actions", None)
-                else "rewind: 'return to initial position'"
+                else f"rewind: {REWIND_INSTRUCTION!r}"
             )
             events.append(Event(q.step, "rewind_start", f"step {q.step}: {mode} started", i))
         if d.rewind_ended:
@@ -182,7 +182,7 @@ def episode_frames(result: Any, capture: FrameCapture) -> list[tuple[NDArray[np.
             q = current[-1]
             status = (
                 "rewind"
-                if q.instruction == REWIND or ("rewind_start" in recent and step == q.step)
+                if q.instruction == REWIND_INSTRUCTION or ("rewind_start" in recent and step == q.step)
                 else "anomaly"
                 if "anomaly" in recent
                 else "fault"

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
 
 if TYPE_CHECKING:
-    from spr_reference.sim.env import SimEnv
+    from spr_reference.sim.perturbable import PerturbationTarget
 
 __all__ = [
     "BlockArm",
@@ -106,7 +106,7 @@ FaultSpecAdapter: TypeAdapter[FaultSpec] = TypeAdapter(FaultSpec)
 class FaultSet:
     """The faults of one episode, bound to an env and a seeded generator; used by the runner."""
 
-    def __init__(self, specs: Sequence[FaultSpec], env: SimEnv, seed: int) -> None:
+    def __init__(self, specs: Sequence[FaultSpec], env: PerturbationTarget, seed: int) -> None:
         self._env = env
         self._rng = np.random.default_rng(seed)
         self._specs = tuple(specs)
@@ -169,10 +169,7 @@ class FaultSet:
             start, held = self._fired_at[i], self._held[i]
             if isinstance(spec, BlockArm) and start is not None and held is not None:
                 if step <= start + spec.duration:
-                    env = self._env
-                    env.sim.data.qpos[env.arm_qpos_index] = held
-                    env.sim.data.qvel[env.arm_qvel_index] = 0.0
-                    env.sim.forward()
+                    self._env.set_arm_joints(held, reset_controller=False)
                     changed = True
                 else:
                     self._held[i] = None
@@ -188,13 +185,11 @@ class FaultSet:
             offset = spec.distance * np.array([np.cos(angle), np.sin(angle)])
             env.move_object(obj, offset)
         elif isinstance(spec, BlockArm):
-            self._held[i] = np.array(env.sim.data.qpos[env.arm_qpos_index])
+            self._held[i] = env.arm_joints()
         elif isinstance(spec, PushArm):
             angle = self._rng.uniform(0, 2 * np.pi)
             self._push_dirs[i] = np.array([np.cos(angle), np.sin(angle), 0.0])
 
     def _push(self, i: int, spec: PushArm, *, active: bool) -> None:
-        env = self._env
-        body = env.sim.model.body_name2id(env.robot.robot_model.eef_name)
         force = spec.force * self._push_dirs[i] if active else np.zeros(3)
-        env.sim.data.xfrc_applied[body, :3] = force
+        self._env.push_hand(force)

@@ -47,7 +47,7 @@ from scipy.ndimage import gaussian_filter
 from scipy.spatial.transform import Rotation
 
 if TYPE_CHECKING:
-    from spr_reference.sim.env import SimEnv
+    from spr_reference.sim.perturbable import PerturbationTarget
 
 __all__ = [
     "CameraPose",
@@ -69,7 +69,7 @@ class _Spec(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
     touches_model: ClassVar[bool] = False
 
-    def apply(self, env: SimEnv, rng: np.random.Generator) -> None:
+    def apply(self, env: PerturbationTarget, rng: np.random.Generator) -> None:
         """Change the simulation (after the initial state is set). Default: nothing."""
 
     def instruction(self, text: str, rng: np.random.Generator) -> str:
@@ -95,15 +95,8 @@ class CameraPose(_Spec):
     max_pitch_deg: float = Field(5.0, ge=0, le=45)
     distance_scale: tuple[float, float] = (1.0, 1.0)
 
-    def apply(self, env: SimEnv, rng: np.random.Generator) -> None:
-        model, data = env.sim.model, env.sim.data
-        cam = model.camera_name2id(env.config.camera)
-        if int(model.cam_bodyid[cam]) != 0:
-            raise ValueError(
-                f"camera {env.config.camera!r} is not attached to the world body; cannot move it"
-            )
-        pos = np.array(data.cam_xpos[cam])
-        rot = np.array(data.cam_xmat[cam]).reshape(3, 3)
+    def apply(self, env: PerturbationTarget, rng: np.random.Generator) -> None:
+        pos, rot = env.camera_pose(env.config.camera)
         forward = -rot[:, 2]
         ground = float(np.mean([p.pos[2] for p in env.observe(render=False).objects.values()]))
         t = (ground - pos[2]) / forward[2] if abs(forward[2]) > 1e-6 else 1.0
@@ -114,10 +107,8 @@ class CameraPose(_Spec):
         turn = Rotation.from_rotvec([0.0, 0.0, yaw]) * Rotation.from_rotvec(rot[:, 0] * pitch)
         new_pos = pivot + turn.apply(pos - pivot) * scale
         new_rot = turn.as_matrix() @ rot
-        model.cam_pos[cam] = new_pos
         x, y, z, w = Rotation.from_matrix(new_rot).as_quat()
-        model.cam_quat[cam] = [w, x, y, z]
-        env.sim.forward()
+        env.set_camera_pose(env.config.camera, new_pos, [w, x, y, z])
 
 
 class RobotInitJoints(_Spec):
@@ -126,15 +117,11 @@ class RobotInitJoints(_Spec):
     kind: Literal["robot_init_joints"] = "robot_init_joints"
     norm: float = Field(0.1, ge=0, le=1.0)
 
-    def apply(self, env: SimEnv, rng: np.random.Generator) -> None:
-        direction = rng.normal(size=len(env.arm_qpos_index))
+    def apply(self, env: PerturbationTarget, rng: np.random.Generator) -> None:
+        joints = env.arm_joints()
+        direction = rng.normal(size=len(joints))
         direction /= max(float(np.linalg.norm(direction)), 1e-12)
-        data = env.sim.data
-        data.qpos[env.arm_qpos_index] += self.norm * direction
-        data.qvel[env.arm_qvel_index] = 0.0
-        env.sim.forward()
-        env.robot.controller.update(force=True)
-        env.robot.controller.reset_goal()
+        env.set_arm_joints(joints + self.norm * direction, reset_controller=True)
 
 
 class Lighting(_Spec):
@@ -146,16 +133,14 @@ class Lighting(_Spec):
     intensity: tuple[float, float] = (0.4, 1.6)
     max_tilt_deg: float = Field(20.0, ge=0, le=90)
 
-    def apply(self, env: SimEnv, rng: np.random.Generator) -> None:
-        model = env.sim.model
-        for i in range(model.nlight):
-            model.light_diffuse[i] = np.clip(
-                model.light_diffuse[i] * rng.uniform(*sorted(self.intensity)), 0, 1
-            )
+    def apply(self, env: PerturbationTarget, rng: np.random.Generator) -> None:
+        for i in range(env.num_lights):
+            diffuse, direction = env.light(i)
+            diffuse = np.clip(diffuse * rng.uniform(*sorted(self.intensity)), 0, 1)
             axis = rng.normal(size=3)
             axis /= max(float(np.linalg.norm(axis)), 1e-12)
             tilt = math.radians(rng.uniform(0, self.max_tilt_deg))
-            model.light_dir[i] = Rotation.from_rotvec(axis * tilt).apply(model.light_dir[i])
+            env.set_light(i, diffuse, Rotation.from_rotvec(axis * tilt).apply(direction))
 
 
 class SurfaceColor(_Spec):
@@ -169,20 +154,10 @@ class SurfaceColor(_Spec):
     surfaces: tuple[Literal["table", "floor", "wall"], ...] = ("table", "floor")
     strength: float = Field(0.7, ge=0, le=1)
 
-    def apply(self, env: SimEnv, rng: np.random.Generator) -> None:
-        model = env.sim.model
+    def apply(self, env: PerturbationTarget, rng: np.random.Generator) -> None:
         for surface in self.surfaces:
             colour = rng.uniform(0.1, 1.0, size=3)
-            for g in range(model.ngeom):
-                name = model.geom_id2name(g) or ""
-                if surface not in name:
-                    continue
-                tint = np.concatenate([(1 - self.strength) + self.strength * colour, [1.0]])
-                mat = int(model.geom_matid[g])
-                if mat >= 0:
-                    model.mat_rgba[mat] = model.mat_rgba[mat] * tint
-                else:
-                    model.geom_rgba[g, :3] = model.geom_rgba[g, :3] * tint[:3]
+            env.tint_surface(surface, np.concatenate([(1 - self.strength) + self.strength * colour, [1.0]]))
 
 
 class SurfaceTexture(_Spec):
@@ -203,15 +178,15 @@ class SurfaceTexture(_Spec):
     )
     cells: tuple[int, int] = (3, 12)
 
-    def apply(self, env: SimEnv, rng: np.random.Generator) -> None:
-        from spr_reference.sim.textures import procedural_texture, surface_textures
+    def apply(self, env: PerturbationTarget, rng: np.random.Generator) -> None:
+        from spr_reference.conditions.textures import procedural_texture
 
         low, high = sorted(self.cells)
         for surface in self.surfaces:
             pattern = self.patterns[int(rng.integers(len(self.patterns)))]
             colours = rng.uniform(0.05, 1.0, size=(2, 3))
             cells = int(rng.integers(max(low, 1), max(high, 1) + 1))
-            for tex in surface_textures(env.sim.model, surface):
+            for tex in env.surface_textures(surface):
                 h, w, _ = env.texture_shape(tex)
                 env.write_texture(tex, procedural_texture(pattern, h, w, colours, cells, rng))
 
@@ -226,7 +201,7 @@ class ObjectLayout(_Spec):
     shift: float = Field(0.03, ge=0, le=0.2)
     objects: Literal["all", "distractors"] = "all"
 
-    def apply(self, env: SimEnv, rng: np.random.Generator) -> None:
+    def apply(self, env: PerturbationTarget, rng: np.random.Generator) -> None:
         named = {g.obj for g in env.goals} | {g.target for g in env.goals if g.target}
         for name in env.movable_objects():
             if self.objects == "distractors" and name in named:
@@ -246,7 +221,7 @@ class Distractor(_Spec):
     model by joint name. At each reset every distractor gets a seeded colour, a size scale drawn
     in ``scale``, a yaw, and a spot ``clearance`` m from the task objects, fixtures and goal
     regions, within ``spread`` m of the task objects' centre, on the support they rest on, within
-    reach and in the policy camera's view (:mod:`spr_reference.sim.distractor`). It is not one
+    reach and in the policy camera's view (:mod:`spr_reference.conditions.distractor`). It is not one
     of ``env.object_names``: goals, success checks and the expert ignore it.
     """
 
@@ -273,8 +248,21 @@ class Distractor(_Spec):
         """What the MJCF depends on: equal keys share one built model."""
         return (self.shape, self.half_size, self.count, self.friction, self.density)
 
-    def apply(self, env: SimEnv, rng: np.random.Generator) -> None:
-        from spr_reference.sim.distractor import place_distractors
+    @property
+    def bodies(self) -> tuple[str, ...]:
+        """Root bodies of the distractors in a model built with this spec."""
+        from spr_reference.conditions.distractor import distractor_names
+
+        return tuple(distractor_names(k)[0] for k in range(self.count))
+
+    def edit_mjcf(self, xml: str) -> str:
+        """``xml`` with this spec's distractor bodies (parked off the scene until placed)."""
+        from spr_reference.conditions.distractor import add_distractors
+
+        return add_distractors(xml, self)
+
+    def apply(self, env: PerturbationTarget, rng: np.random.Generator) -> None:
+        from spr_reference.conditions.distractor import place_distractors
 
         place_distractors(env, self, rng)
 
@@ -366,6 +354,12 @@ class PerturbationSet(BaseModel):
     def distractor(self) -> Distractor | None:
         """The set's :class:`Distractor`, if any (it shapes the env's model)."""
         return next((item for item in self.items if isinstance(item, Distractor)), None)
+
+    @property
+    def extension(self) -> Distractor | None:
+        """What the env's model must hold (a :class:`~spr_reference.sim.perturbable.ModelExtension`):
+        the :attr:`distractor`."""
+        return self.distractor
 
     def generators(self, episode_key: int) -> list[np.random.Generator]:
         """One generator per item for the episode keyed ``episode_key`` (the initial state)."""

@@ -8,11 +8,14 @@ show up as count regressions in its answers, exactly as a trained model's would.
 
 Inside a container whose opening lies under an overhang (a bowl in a drawer half under the
 cabinet's top) the lift starts with a slide just above the floor along the opening until the
-object is clear (:class:`~spr_reference.sim.clearance.Slide`), and the rim side is chosen so that
-the open fingers miss the container's walls. Where to grasp is :mod:`spr_reference.sim.grasp`;
-what the expert says, :mod:`spr_reference.sim.answer`.
+object is clear (:class:`~spr_reference.expert.clearance.Slide`), and the rim side is chosen so that
+the open fingers miss the container's walls. Where to grasp, carry and release is
+:mod:`spr_reference.expert.placement` (and :mod:`~spr_reference.expert.grasp`); this module keeps
+the phases, the action chunks, and the plan left in the world (subtasks and the hand's path),
+which :func:`~spr_reference.expert.answer.spr_answer` writes as the SPR answer.
 
-It obeys its instruction: the task instruction, or :data:`REWIND_INSTRUCTION`, on which it opens
+It obeys its instruction: the task instruction, or the core's
+:data:`~progress_monitor.REWIND_INSTRUCTION`, on which it opens
 the gripper and moves back towards the end-effector pose it had at :meth:`ScriptedExpert.reset`
 (the behaviour SPR learns from reversed demonstrations). When the task instruction returns it
 re-plans from the world state.
@@ -28,82 +31,33 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Final
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field
 
-from progress_monitor import Plan
-from spr_reference.sim.answer import SprAnswers, describe
-from spr_reference.sim.clearance import Slide
+from progress_monitor import REWIND_INSTRUCTION, Point
+from spr_reference.expert.answer import describe, spr_answer
+from spr_reference.expert.clearance import Slide
+from spr_reference.expert.config import ExpertConfig, PolicyOutput
+from spr_reference.expert.grasp import PickPlan, quat_matrix
+from spr_reference.expert.phases import HOLDING, Phase
+from spr_reference.expert.placement import Placement
 from spr_reference.sim.geometry import rotation_error
-from spr_reference.sim.grasp import TILTED, PickPlan, plan_pick, quat_matrix
-from spr_reference.sim.phases import HOLDING, Phase
 
 if TYPE_CHECKING:
     from spr_reference.sim.env import Goal, Observation, SimEnv
 
-__all__ = ["REWIND_INSTRUCTION", "ExpertConfig", "Phase", "PolicyOutput", "ScriptedExpert", "describe"]
-
-REWIND_INSTRUCTION: Final = "return to initial position"
-"""The instruction a rewind substitutes for the task instruction."""
+__all__ = ["ExpertConfig", "Phase", "PolicyOutput", "ScriptedExpert", "describe"]
 
 _POS_SCALE: Final = 0.05  # OSC_POSE: metres per unit of translation action
 _ROT_SCALE: Final = 0.5  # OSC_POSE: radians per unit of rotation action
 _REPLAN_SHIFT: Final = 0.03  # an object displaced this far before the grasp is picked anew
-_TALL_FRACTION: Final = 0.75  # objects taller than this share of a container's depth go in lowered
-_FLOOR_MARGIN: Final = 0.03  # release height of a lowered object's bottom above the container's bottom
 _REPLAN_TURN: Final = 0.25  # radians an object turns before the grasp (settling, tipping) to be picked anew
 _REPLAN_DROP: Final = 0.02  # metres an object falls or rises before the grasp to be picked anew
 
 
-class ExpertConfig(BaseModel):
-    """Settings of the scripted expert (frozen; JSON-serialisable).
-
-    Args:
-        chunk_size: actions per answer (the runner executes the chunk, then queries again).
-        gain: translation gain, action units per metre of error.
-        rot_gain: rotation gain, action units per radian of error.
-        tracking: fraction of a commanded delta the OSC controller achieves per step (measured
-            ~0.23 on the Panda at 20 Hz); used to roll the chunk forward.
-        approach_height: pre-grasp height above the grasp point, metres.
-        clearance: extra carrying height above the higher of object and target, metres.
-        grasp_steps: steps the gripper closes before lifting.
-        release_steps: steps the gripper opens before retreating.
-        trajectory_points: points of the planned 2D trajectory in each answer (at most 5 in SPR).
-        answer_format: ``"plan"`` (a :class:`Plan`) or ``"text"`` (``format_plan`` output).
-    """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    chunk_size: int = Field(8, ge=1, le=64)
-    gain: float = Field(15.0, gt=0)
-    rot_gain: float = Field(2.0, gt=0)
-    tracking: float = Field(0.23, gt=0, le=1)
-    approach_height: float = Field(0.10, gt=0)
-    clearance: float = Field(0.08, ge=0)
-    grasp_steps: int = Field(12, ge=1)
-    release_steps: int = Field(10, ge=1)
-    trajectory_points: int = Field(5, ge=1, le=32)
-    answer_format: str = Field("plan", pattern="^(plan|text)$")
-
-
-@dataclass(frozen=True, slots=True)
-class PolicyOutput:
-    """What a policy returns at a query: its answer (text or :class:`Plan`) and an action chunk.
-
-    Attributes:
-        answer: the SPR answer (text a parser reads, or a plan).
-        actions: the action chunk, shape ``(k, 7)``.
-    """
-
-    answer: Plan | str
-    actions: NDArray[np.float64]
-
-
-class ScriptedExpert(SprAnswers):
+class ScriptedExpert:
     """Privileged waypoint expert over a :class:`~spr_reference.sim.env.SimEnv`.
 
     Call :meth:`reset` after each ``env.reset``; then call the expert as a policy:
@@ -113,16 +67,14 @@ class ScriptedExpert(SprAnswers):
     def __init__(self, env: SimEnv, config: ExpertConfig | None = None) -> None:
         self.env: Final = env
         self.config: Final = config or ExpertConfig()
+        self._place: Final = Placement(env, self.config)
         self._init_pos = np.zeros(3)
-        self._init_rot = np.eye(3)
-        self._init_finger = np.array([0.0, 1.0, 0.0])
         self._goal_index = 0
         self._phase: Phase | None = None
         self._phase_start = 0
         self._pick: PickPlan | None = None
         self._last_pos: NDArray[np.float64] | None = None
         self._stall = 0
-        self._xy_offset = np.zeros(2)
         self._grip_gap = 0.0
         self._slide: Slide | None = None  # out from under an overhang, before rising
         self._ready = False
@@ -147,14 +99,12 @@ class ScriptedExpert(SprAnswers):
     def reset(self) -> None:
         """Forget the episode; record the current end-effector pose as the initial one."""
         self._init_pos = self.env.grip_pos.copy()
-        self._init_rot = self.env.grip_rotation.copy()
-        self._init_finger = self.env.finger_axis()
+        self._place.reset()
         self._goal_index = 0
         self._phase = None
         self._pick = None
         self._last_pos = None
         self._stall = 0
-        self._xy_offset = np.zeros(2)
         self._grip_gap = 0.0
         self._slide = None
         self._ready = True
@@ -173,7 +123,13 @@ class ScriptedExpert(SprAnswers):
         self._track_stall(observation.eef_pos)
         target, rotation, grip = self._command(observation)
         actions = self._rollout(observation.eef_pos, target, rotation, grip)
-        plan = self._answer(observation, actions)
+        plan = spr_answer(
+            self._subtasks_left(),
+            [observation.eef_pos, *self._waypoints(observation.eef_pos)],
+            actions,
+            grid=self._grid,
+            points=self.config.trajectory_points,
+        )
         if self.config.answer_format == "text":
             from progress_monitor import format_plan
 
@@ -287,75 +243,82 @@ class ScriptedExpert(SprAnswers):
             return True
         return float(np.linalg.norm(rotation_error(self._pick.rotation, self.env.grip_rotation))) < tolerance
 
-    # -- geometry of the plan ----------------------------------------------------------------------
+    # -- the plan left, in the world ------------------------------------------------------------
 
     def _plan_pick(self, goal: Goal) -> PickPlan:
-        return plan_pick(
-            self.env,
-            goal,
-            init_rotation=self._init_rot,
-            init_finger=self._init_finger,
-            approach_height=self.config.approach_height,
-        )
+        return self._place.plan_pick(goal)
 
-    def _hold_offset(self, goal: Goal) -> float:
-        if self._pick is not None and self._phase in HOLDING:
-            return float(self.env.grip_pos[2] - self.env.object_extents(goal.obj).low[2])
-        pick = self._pick if self._pick is not None else self._plan_pick(goal)
-        return pick.hold_offset
-
-    def _hold_xy(self, goal: Goal) -> NDArray[np.float64]:
-        """Grip-site minus object-centre offset in the plane (non-zero for rim grasps)."""
-        if self._phase in HOLDING:
-            # A vessel carried tilted tips upright about its low edge, ending near its base centre.
-            tilted = self._pick is not None and self._pick.object_rot[2, 2] <= TILTED
-            env = self.env
-            centre = env.object_pose(goal.obj).pos if tilted else env.object_extents(goal.obj).center
-            self._xy_offset = env.grip_pos[:2] - centre[:2]
-        return self._xy_offset
-
-    def _target_top(self, goal: Goal) -> float:
-        return float(self.env.object_extents(_target(goal)).high[2])
+    def _holding(self) -> bool:
+        return self._phase in HOLDING
 
     def _carry_height(self, goal: Goal) -> float:
-        pick = self._pick if self._pick is not None else self._plan_pick(goal)
-        obj_low = pick.ground
-        base = max(obj_low, self._target_top(goal)) if goal.target else obj_low
-        return base + self._hold_offset(goal) + self.config.clearance
+        return self._place.carry_height(goal, self._pick, self._holding())
 
     def _release_point(self, goal: Goal) -> NDArray[np.float64]:
-        target = self.env.target_pos(_target(goal)).copy()
-        target[:2] += self._hold_xy(goal)
-        target[2] = self._release_bottom(goal) + self._hold_offset(goal)
-        return target
-
-    def _release_bottom(self, goal: Goal) -> float:
-        """Height of the object's bottom at release: just above the target's top, except that a
-        tall object going *in* a container is lowered to near its floor (dropped from the rim it
-        tilts and lodges on the rim or stays wedged in the open fingers)."""
-        top = self._target_top(goal)
-        if goal.relation == "in":
-            ext = self.env.object_extents(goal.obj)
-            floor = float(self.env.object_extents(_target(goal)).low[2]) + _FLOOR_MARGIN
-            if float(ext.high[2] - ext.low[2]) > _TALL_FRACTION * (top - floor):
-                return floor
-        return top + 0.015
-
-    def _future_release(self, goal: Goal, pick: PickPlan) -> NDArray[np.float64]:
-        target = self.env.target_pos(_target(goal)).copy()
-        target[2] = self._release_bottom(goal) + pick.hold_offset
-        return target
-
-    def _slide_end(self) -> NDArray[np.float64] | None:
-        return None if self._slide is None else self._slide.end
+        return self._place.release_point(goal, self._pick, self._holding())
 
     def _retreat_height(self, goal: Goal) -> float:
-        return float(self._release_point(goal)[2]) + 0.06
+        return self._place.retreat_height(goal, self._pick, self._holding())
 
     def _lift_point(self, pos: NDArray[np.float64]) -> NDArray[np.float64]:
-        pick = self._pick
-        base = pick.grasp if pick is not None else pos
-        return np.array([base[0], base[1], base[2] + 0.15])
+        return self._place.lift_point(pos, self._pick)
+
+    def _subtasks_left(self) -> list[tuple[str, NDArray[np.float64]]]:
+        """Each goal left as its subtasks: a description and the world point where it ends."""
+        subtasks: list[tuple[str, NDArray[np.float64]]] = []
+        phase = self._phase
+        for index in range(self._goal_index, len(self._goals)):
+            goal = self._goals[index]
+            current = index == self._goal_index and phase is not None
+            pick = self._pick if current and self._pick is not None else self._plan_pick(goal)
+            grasped = current and phase in (HOLDING | {Phase.RELEASE, Phase.RETREAT})
+            placed = current and phase in (Phase.RELEASE, Phase.RETREAT)
+            if not grasped:
+                subtasks.append((f"pick up the {describe(goal.obj)}", pick.grasp))
+            if goal.relation == "lift":
+                if not (current and phase is Phase.DONE):
+                    subtasks.append(("lift it up", pick.grasp + np.array([0.0, 0.0, 0.15])))
+                continue
+            if not placed:
+                word = "in" if goal.relation == "in" else "on"
+                release = self._release_point(goal) if current else self._place.future_release(goal, pick)
+                subtasks.append((f"place it {word} the {describe(goal.target or '')}", release))
+        return subtasks
+
+    def _waypoints(self, pos: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+        """The hand's path from ``pos`` to the end of the next subtask (world points)."""
+        phase, pick = self._phase, self._pick
+        if phase is Phase.REWIND:
+            return [np.array([pos[0], pos[1], max(pos[2], self._init_pos[2])]), self._init_pos]
+        if phase is None or phase is Phase.DONE or pick is None:
+            return []
+        goal = self._goals[self._goal_index]
+        if phase is Phase.APPROACH:
+            return [pick.pregrasp, pick.grasp]
+        if phase in (Phase.DESCEND, Phase.GRASP):
+            return [pick.grasp]
+        exit_point = None if phase is not Phase.LIFT or self._slide is None else self._slide.end
+        start = pos if exit_point is None else exit_point
+        lead = [] if exit_point is None else [exit_point]
+        if goal.relation == "lift":
+            return [*lead, self._lift_point(start)]
+        release = self._release_point(goal)
+        carry = self._carry_height(goal)
+        if phase is Phase.LIFT:
+            rise = np.array([start[0], start[1], carry])
+            return [*lead, rise, np.array([release[0], release[1], carry]), release]
+        if phase is Phase.TRANSPORT:
+            return [np.array([release[0], release[1], carry]), release]
+        if phase in (Phase.LOWER, Phase.RELEASE):
+            return [release]
+        nxt = self._goal_index + 1
+        if nxt < len(self._goals):
+            future = self._plan_pick(self._goals[nxt])
+            return [np.array([pos[0], pos[1], self._retreat_height(goal)]), future.pregrasp, future.grasp]
+        return [np.array([pos[0], pos[1], self._retreat_height(goal)])]
+
+    def _grid(self, point: NDArray[np.float64]) -> Point:
+        return self.env.project(np.asarray(point, dtype=np.float64)).clamped_grid()
 
     # -- commands ---------------------------------------------------------------------------------
 
@@ -367,7 +330,7 @@ class ScriptedExpert(SprAnswers):
             target = self._init_pos.copy()
             if pos[2] < self._init_pos[2] - 0.03 and np.linalg.norm(pos[:2] - target[:2]) > 0.03:
                 target = np.array([pos[0], pos[1], self._init_pos[2]])  # rise first, then go back
-            return target, self._init_rot, -1.0
+            return target, self._place.init_rot, -1.0
         if phase is Phase.DONE or pick is None:
             return pos.copy(), self.env.grip_rotation, -1.0 if goal.relation != "lift" else 1.0
         if phase is Phase.APPROACH:
@@ -415,12 +378,6 @@ class ScriptedExpert(SprAnswers):
             rot_err = rot_err - turn * _ROT_SCALE * cfg.tracking
             rows.append(np.round(np.concatenate([move, turn, [grip]]), 4) + 0.0)  # no "-0.0"
         return np.stack(rows)
-
-
-def _target(goal: Goal) -> str:
-    if goal.target is None:
-        raise ValueError(f"goal {goal} has no target to place the object at")
-    return goal.target
 
 
 def _reached(pos: NDArray[np.float64], target: NDArray[np.float64], tolerance: float) -> bool:

@@ -33,17 +33,17 @@ from numpy.typing import NDArray
 from progress_monitor import ChunkBroker, Plan, Point, QueryInfo
 
 if TYPE_CHECKING:
+    from spr_reference.conditions.faults import FaultSpec
     from spr_reference.sim.env import Observation, SimEnv
-    from spr_reference.sim.faults import FaultSpec
 
-__all__ = ["EpisodeResult", "Monitor", "Policy", "QueryRecord", "StepHook", "run_episode"]
+__all__ = ["EpisodeResult", "Monitor", "Policy", "QueryTrace", "StepHook", "run_episode"]
 
 
 @runtime_checkable
 class Policy(Protocol):
     """Any callable from (observation, instruction) to an answer and an action chunk.
 
-    It may return a :class:`~spr_reference.sim.expert.PolicyOutput` or an ``(answer, actions)``
+    It may return a :class:`~spr_reference.expert.scripted.PolicyOutput` or an ``(answer, actions)``
     pair, where ``answer`` is text or a :class:`Plan` and ``actions`` has shape ``(k, 7)``.
     A ``reset()`` method, if present, is called at the start of each episode.
     """
@@ -67,7 +67,7 @@ class StepHook(Protocol):
 
 
 @dataclass(frozen=True, slots=True)
-class QueryRecord:
+class QueryTrace:
     """One model query of an episode.
 
     Attributes:
@@ -114,7 +114,7 @@ class EpisodeResult:
     success: bool
     steps: int
     success_step: int | None
-    queries: tuple[QueryRecord, ...]
+    queries: tuple[QueryTrace, ...]
     rewinds: int
     anomalies: tuple[tuple[int, int, Any], ...]
     faults: tuple[tuple[str, int], ...] = ()
@@ -183,14 +183,14 @@ def run_episode(
         render: render the policy image on query steps (``False`` for privileged experts).
         instruction: the task instruction (default: ``env.instruction``).
         execute: how many actions of each chunk to execute before the next query (default: all).
-        faults: faults to inject (see :mod:`spr_reference.sim.faults`).
+        faults: faults to inject (see :mod:`spr_reference.conditions.faults`).
         seed: seeds the faults' random generator.
         stop_on_success: end the episode as soon as the success check passes.
         hooks: called after the reset and after each step (recording).
         on_query: called with a :class:`progress_monitor.QueryInfo` after every model query, as
             the adapters call it (``RolloutLogWriter.log_query`` fits).
     """
-    from spr_reference.sim.faults import FaultSet
+    from spr_reference.conditions.faults import FaultSet
 
     limit = env.task.max_steps if max_steps is None else max_steps
     if limit < 0:
@@ -210,7 +210,7 @@ def run_episode(
     active = FaultSet(faults, env, seed)
     for hook in hooks:
         hook(env, obs, None)
-    queries: list[QueryRecord] = []
+    queries: list[QueryTrace] = []
     counts: list[list[int]] = []  # per query: [executed, dropped]
     anomalies: list[tuple[int, int, Any]] = []
     policy_time = 0.0
@@ -228,7 +228,7 @@ def run_episode(
             if getattr(decision, "anomaly", None) is not None:
                 anomalies.append((len(queries), obs.step, decision.anomaly))
             queries.append(
-                QueryRecord(obs.step, given, answer, plan, error, decision, obs.grip_pixel.grid, text=text)
+                QueryTrace(obs.step, given, answer, plan, error, decision, obs.grip_pixel.grid, text=text)
             )
             dropped = 0 if broker.queued_actions else len(chunk[:execute])
             counts.append([0, dropped])

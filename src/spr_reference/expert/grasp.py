@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from spr_reference.sim.clearance import Prism, hand_clearance, object_prisms
+from spr_reference.expert.clearance import Prism, hand_clearance, object_prisms
 from spr_reference.sim.geometry import Extents, narrowest_axis, rot_z, wrap_half_turn
 
 if TYPE_CHECKING:

@@ -2,8 +2,8 @@
 (:class:`DemoRecorder`) and an atomic file writer (:class:`DemoWriter`).
 
 The file layout, the types a file reads into and the validating reader (:func:`read_demos`) are
-in :mod:`spr_reference.sim.demo_format`; they are re-exported here, so
-``from spr_reference.sim.recording import read_demos`` keeps working.
+in :mod:`spr_reference.demos.format`; they are re-exported here, so
+``from spr_reference.demos.recording import read_demos`` keeps working.
 
 Files are written to a temporary name in the same folder and moved into place at the end, so a
 crash never leaves a half-written file under the final name.
@@ -32,8 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from progress_monitor.atomic import atomic_path
-from spr_reference.sim.camera import IMAGE_ORIENTATION, render_with_depth
-from spr_reference.sim.demo_format import (
+from spr_reference.demos.format import (
     _FRAME_KEYS,
     _OBS_WIDTHS,
     DEPTH_KEY,
@@ -48,6 +47,7 @@ from spr_reference.sim.demo_format import (
     _h5py,
     read_demos,
 )
+from spr_reference.sim.camera import IMAGE_ORIENTATION, render_with_depth
 
 if TYPE_CHECKING:
     from spr_reference.sim.env import Observation, SimEnv

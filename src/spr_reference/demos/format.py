@@ -1,6 +1,6 @@
 """The ``spr-demos`` HDF5 demonstration format: its layout, the types it reads into, and the
-reader that validates it. The writing side (:class:`~spr_reference.sim.recording.DemoWriter`,
-:class:`~spr_reference.sim.recording.DemoRecorder`) is in :mod:`spr_reference.sim.recording`.
+reader that validates it. The writing side (:class:`~spr_reference.demos.recording.DemoWriter`,
+:class:`~spr_reference.demos.recording.DemoRecorder`) is in :mod:`spr_reference.demos.recording`.
 
 Layout (``FORMAT = "spr-demos"``, ``FORMAT_VERSION = 1``)::
 
@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from progress_monitor import install_hint
-from spr_reference.sim.hdf5_checks import H5_READ_ERRORS, MAX_DIM, HDF5Reader, check_superblock
+from spr_reference.demos.hdf5_checks import H5_READ_ERRORS, MAX_DIM, HDF5Reader, check_superblock
 
 __all__ = [
     "DEPTH_KEY",
@@ -249,7 +249,7 @@ def _demo_order(name: str) -> int:
 def read_demos(path: str | os.PathLike[str]) -> DemoFile:
     """Read and validate a demonstration file.
 
-    The work is bounded (see :mod:`spr_reference.sim.hdf5_checks`): a corrupt header is refused
+    The work is bounded (see :mod:`spr_reference.demos.hdf5_checks`): a corrupt header is refused
     before h5py opens the file and no dataset is read before its shape is checked.
 
     Raises:

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
-    from spr_reference.sim.env import SimEnv
+    from spr_reference.sim.perturbable import PerturbationTarget
 
 __all__ = ["DistractorShape", "NoFreeSpotError", "add_distractors", "distractor_names", "place_distractors"]
 
@@ -39,7 +39,7 @@ _SUPPORT_TOLERANCE: Final = 0.01
 
 
 class DistractorShape(Protocol):
-    """What shapes the MJCF (the :class:`~spr_reference.sim.perturbations.Distractor` fields)."""
+    """What shapes the MJCF (the :class:`~spr_reference.conditions.perturbations.Distractor` fields)."""
 
     @property
     def shape(self) -> Literal["box", "cylinder"]: ...
@@ -95,13 +95,12 @@ def add_distractors(xml: str, spec: DistractorShape) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def place_distractors(env: SimEnv, spec: DistractorShape, rng: np.random.Generator) -> None:
+def place_distractors(env: PerturbationTarget, spec: DistractorShape, rng: np.random.Generator) -> None:
     """Recolour, rescale and place every distractor of ``spec`` (see the module docstring).
 
     Raises:
         NoFreeSpotError: no free spot was found in 600 tries.
     """
-    model, data = env.sim.model, env.sim.data
     support = _support_height(env)
     obstacles = _obstacles(env, support)
     taken: list[tuple[NDArray[np.float64], float]] = []
@@ -111,14 +110,7 @@ def place_distractors(env: SimEnv, spec: DistractorShape, rng: np.random.Generat
         low, high = sorted(spec.scale)
         scale = float(rng.uniform(low, high))
         colour = rng.uniform(0.05, 1.0, size=3)
-        b = model.body_name2id(body)
-        for g in (model.geom_name2id(g_col), model.geom_name2id(g_vis)):
-            model.geom_size[g] = model.geom_size[g] * scale
-            model.geom_rbound[g] = model.geom_rbound[g] * scale
-            model.geom_aabb[g] = model.geom_aabb[g] * scale
-            model.geom_rgba[g] = np.concatenate([colour, [1.0]])
-        model.body_mass[b] = model.body_mass[b] * scale**3
-        model.body_inertia[b] = model.body_inertia[b] * scale**5
+        env.scale_body(body, (g_col, g_vis), scale, np.concatenate([colour, [1.0]]))
         hx, hy, hz = (np.asarray(spec.half_size) * scale).tolist()
         radius = math.hypot(hx, hy) if spec.shape == "box" else hx
         xy = _free_spot(
@@ -126,31 +118,18 @@ def place_distractors(env: SimEnv, spec: DistractorShape, rng: np.random.Generat
         )
         yaw = float(rng.uniform(0.0, 2.0 * math.pi))
         pose = [xy[0], xy[1], support + hz + 0.002, math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
-        data.set_joint_qpos(joint, np.array(pose))
-        data.set_joint_qvel(joint, np.zeros(6))
+        env.set_free_joint(joint, np.array(pose))
         taken.append((xy, radius))
-    env.sim.forward()
+    env.forward()
 
 
-def _ray_down(env: SimEnv, xy: NDArray[np.float64], top: float, exclude: int = -1) -> tuple[float, int]:
-    """Height and geom of the first surface below ``(x, y, top)`` (``-inf``, -1: none)."""
-    import mujoco
-
-    m, d = env.sim.model._model, env.sim.data._data
-    geom = np.array([-1], dtype=np.int32)
-    dist = mujoco.mj_ray(
-        m, d, np.array([xy[0], xy[1], top]), np.array([0.0, 0.0, -1.0]), None, 1, exclude, geom
-    )
-    return (top - dist if dist >= 0 else -math.inf), int(geom[0])
-
-
-def _support_height(env: SimEnv) -> float:
+def _support_height(env: PerturbationTarget) -> float:
     """Height of the surface the task's free objects rest on (the lowest one under them)."""
     heights = []
     for name in env.movable_objects():
         pos = env.object_pose(name).pos
         body = env.body_id(name)
-        z, _ = _ray_down(env, pos[:2], float(pos[2]), exclude=body)
+        z, _ = env.ray_down(pos[:2], float(pos[2]), exclude=body)
         if math.isfinite(z):
             heights.append(z)
     if not heights:
@@ -158,7 +137,9 @@ def _support_height(env: SimEnv) -> float:
     return float(min(heights))
 
 
-def _obstacles(env: SimEnv, support: float) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+def _obstacles(
+    env: PerturbationTarget, support: float
+) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
     """Horizontal boxes ``(low_xy, high_xy)`` of what stands on the support: objects, fixtures,
     goal regions."""
     boxes = []
@@ -177,7 +158,7 @@ def _obstacles(env: SimEnv, support: float) -> list[tuple[NDArray[np.float64], N
 
 
 def _free_spot(
-    env: SimEnv,
+    env: PerturbationTarget,
     rng: np.random.Generator,
     centre: NDArray[np.float64],
     spread: float,
@@ -202,7 +183,7 @@ def _free_spot(
         if any(np.linalg.norm(xy - other) < radius + r + clearance for other, r in taken):
             continue
         points = [xy, *(xy + radius * v for v in rim)]
-        if any(abs(_ray_down(env, p, support + 0.5)[0] - support) > _SUPPORT_TOLERANCE for p in points):
+        if any(abs(env.ray_down(p, support + 0.5)[0] - support) > _SUPPORT_TOLERANCE for p in points):
             continue
         corners = [
             np.array([p[0], p[1], z]) for p in points[1:] for z in (support, support + 2 * half_height)
