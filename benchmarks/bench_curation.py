@@ -23,11 +23,11 @@ from typing import Any
 import numpy as np
 
 from progress_monitor import format_plan
-from spr_reference.curation import CurationPipeline, Episode, GoalSpec, LabelConfig, TaskStructure
+from spr_reference.curation import CurationPipeline, DemoEpisode, GoalSpec, LabelConfig, TaskStructure
 from spr_reference.curation.labels_reference import reference_frame_labels
 
 
-def synthetic_demos(n_demos: int, n_frames: int, seed: int = 0) -> list[Episode]:
+def synthetic_demos(n_demos: int, n_frames: int, seed: int = 0) -> list[DemoEpisode]:
     """Pick-and-place demos with 3 goals, a noisy track with a few outliers, random actions."""
     rng = np.random.default_rng(seed)
     phase = n_frames // 7
@@ -43,7 +43,9 @@ def synthetic_demos(n_demos: int, n_frames: int, seed: int = 0) -> list[Episode]
         track[spikes] += rng.uniform(-60, 60, (3, 2))
         actions = np.c_[rng.uniform(-1, 1, (n_frames, 6)), grip]
         out.append(
-            Episode(f"demo_{d}", "put everything away", actions, grip_pixels=track, task=TaskStructure(goals))
+            DemoEpisode(
+                f"demo_{d}", "put everything away", actions, grip_pixels=track, task=TaskStructure(goals)
+            )
         )
     return out
 

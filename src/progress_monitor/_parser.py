@@ -4,6 +4,9 @@ The parser looks for the known phrases (case-insensitive, any whitespace between
 value after each, and ignores all other text. The grammar, strict and lenient behaviour and the
 limits are in ``docs/format.md``. All patterns are bounded: no input makes them backtrack
 catastrophically.
+
+Over 400 lines: one grammar. The field patterns, the per-field readers and the strict and lenient
+rules share their tables and positions; ``docs/format.md`` documents them as one.
 """
 
 from __future__ import annotations

@@ -3,6 +3,9 @@
 Exit codes: 0 done; 1 bad or empty input (a bad record with ``--strict``, no episode found, a plot
 that cannot be drawn); 2 usage errors (bad arguments, a bad config or labels file, a log path that
 names nothing); 3 calibration found no configuration within the false-alarm budget.
+
+Over 400 lines: two subcommands that share their input handling (log discovery, ``--strict``,
+labels) and exit codes; each half alone would import the other's helpers.
 """
 
 from __future__ import annotations

@@ -8,13 +8,13 @@ from typing import Any
 
 import pytest
 
-from spr_reference.curation import Episode
+from spr_reference.curation import DemoEpisode
 
 from .synthetic import synthetic_episode
 
 
 @pytest.fixture
-def episode() -> Episode:
+def episode() -> DemoEpisode:
     return synthetic_episode(0, n_goals=2)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from spr_reference.curation import Episode, GoalSpec, TaskStructure
+from spr_reference.curation import DemoEpisode, GoalSpec, TaskStructure
 
 
 def synthetic_episode(
@@ -16,7 +16,7 @@ def synthetic_episode(
     images: bool = False,
     demo_id: str = "demo_0",
     size: int = 32,
-) -> Episode:
+) -> DemoEpisode:
     """A pick-and-place demo: per goal, approach (open) then carry (closed), then a tail (open).
 
     The grip track moves linearly between random waypoints on the grid; actions carry small random
@@ -37,7 +37,7 @@ def synthetic_episode(
     frames = None
     if images:
         frames = rng.integers(0, 255, size=(n, size, size, 3), dtype=np.uint8)
-    return Episode(
+    return DemoEpisode(
         demo_id=demo_id,
         instruction="put the objects on the targets",
         actions=actions,

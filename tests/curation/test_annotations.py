@@ -14,7 +14,7 @@ from spr_reference.curation import (
     AnnotationError,
     AnnotationSegmenter,
     CurationPipeline,
-    Episode,
+    DemoEpisode,
     load_annotations,
     parse_annotations,
 )
@@ -37,7 +37,7 @@ def test_load_and_segment(tmp_path: Path) -> None:
         )
     )
     ann = load_annotations(path)
-    segments = AnnotationSegmenter(ann).segment(Episode("demo_0", "go", np.zeros((12, 7))))
+    segments = AnnotationSegmenter(ann).segment(DemoEpisode("demo_0", "go", np.zeros((12, 7))))
     assert [(s.start, s.end, s.description) for s in segments] == [(0, 4, "open the drawer"), (6, 9, None)]
 
 
@@ -50,7 +50,7 @@ def test_annotation_descriptions_reach_the_records(tmp_path: Path) -> None:
             ]
         )
     )
-    ep = Episode("demo_0", "tidy up", np.zeros((12, 7)), grip_pixels=np.zeros((12, 2)))
+    ep = DemoEpisode("demo_0", "tidy up", np.zeros((12, 7)), grip_pixels=np.zeros((12, 2)))
     rec = CurationPipeline(segmenter=AnnotationSegmenter(ann)).curate(ep).records()[0]
     assert [s.description for s in rec.plan.subtasks] == ["open the drawer", "close it"]
 
@@ -126,7 +126,7 @@ def test_segment_past_the_demo_end_names_demo_segment_field() -> None:
             "segment 1, field 'end': must be < the demo's length (10), actual value: 12"
         ),
     ):
-        AnnotationSegmenter(ann).segment(Episode("demo_0", "go", np.zeros((10, 7))))
+        AnnotationSegmenter(ann).segment(DemoEpisode("demo_0", "go", np.zeros((10, 7))))
 
 
 def test_missing_demo_lists_the_annotated_ones() -> None:
@@ -135,7 +135,7 @@ def test_missing_demo_lists_the_annotated_ones() -> None:
         AnnotationError,
         match=re.escape("a.json: demo 'demo_9': has no segments for this demo; annotated demos: demo_0"),
     ):
-        AnnotationSegmenter(ann).segment(Episode("demo_9", "go", np.zeros((10, 7))))
+        AnnotationSegmenter(ann).segment(DemoEpisode("demo_9", "go", np.zeros((10, 7))))
 
 
 @pytest.mark.parametrize(

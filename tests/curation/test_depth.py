@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from progress_monitor import parse_plan
-from spr_reference.curation import CurationError, CurationPipeline, Episode, RecordDataset, write_records
+from spr_reference.curation import CurationError, CurationPipeline, DemoEpisode, RecordDataset, write_records
 from spr_reference.curation.depth import (
     DEPTH_FAR,
     DEPTH_LEVELS,
@@ -103,7 +103,7 @@ def test_grid_cells_are_row_major_medians() -> None:
     assert cell_medians(np.arange(7.0)[None, :, None].repeat(2, 2), 2)[0].tolist() == [1.0, 1.0, 4.5, 4.5]
 
 
-def _with_depth(ep: Episode, *, wrist: bool = True, size: int = 20) -> Episode:
+def _with_depth(ep: DemoEpisode, *, wrist: bool = True, size: int = 20) -> DemoEpisode:
     """The episode with depth maps that change per frame (and wrist frames)."""
     rng = np.random.default_rng(7)
     t = np.arange(ep.length, dtype=np.float32)[:, None, None]
@@ -127,7 +127,7 @@ def test_every_record_carries_the_depth_codes_of_its_frame() -> None:
     assert all(len(r.plan.depth) == 16 for r in small)
 
 
-def test_episodes_without_depth_curate_exactly_as_before(episode: Episode) -> None:
+def test_episodes_without_depth_curate_exactly_as_before(episode: DemoEpisode) -> None:
     with_codes, without = CurationPipeline().curate(episode), CurationPipeline(depth=None).curate(episode)
     assert with_codes.depth_codes is None
     assert with_codes.records() == without.records()
@@ -136,7 +136,7 @@ def test_episodes_without_depth_curate_exactly_as_before(episode: Episode) -> No
     assert CurationPipeline(depth=None).curate(ep).records() == without.records()
 
 
-def test_episode_validates_depth_and_wrist(episode: Episode) -> None:
+def test_episode_validates_depth_and_wrist(episode: DemoEpisode) -> None:
     n = episode.length
     with pytest.raises(CurationError, match=re.escape("demo 'demo_0': depth must have 54 frames")):
         dataclasses.replace(episode, depth=np.ones((n - 1, 4, 4)))

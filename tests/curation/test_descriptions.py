@@ -8,11 +8,18 @@ import numpy as np
 import pytest
 
 from progress_monitor._plan import description_problem
-from spr_reference.curation import CurationError, Episode, GoalSpec, Segment, TaskStructure, TemplateDescriber
+from spr_reference.curation import (
+    CurationError,
+    DemoEpisode,
+    GoalSpec,
+    Segment,
+    TaskStructure,
+    TemplateDescriber,
+)
 
 
-def _ep(*goals: GoalSpec) -> Episode:
-    return Episode("demo_2", "do it", np.zeros((20, 7)), task=TaskStructure(goals) if goals else None)
+def _ep(*goals: GoalSpec) -> DemoEpisode:
+    return DemoEpisode("demo_2", "do it", np.zeros((20, 7)), task=TaskStructure(goals) if goals else None)
 
 
 @pytest.mark.parametrize(
@@ -49,7 +56,9 @@ def test_a_successful_episode_may_end_holding_the_object_at_its_goal() -> None:
     segments = (Segment(0, 9, kind="grasp"), Segment(10, 19, kind="hold"))
     out = TemplateDescriber().describe(_ep(*goals), segments)
     assert [s.description for s in out] == ["pick up the salad dressing", "place it in the basket"]
-    failed = Episode("demo_2", "do it", np.zeros((20, 7)), task=TaskStructure(goals), meta={"success": False})
+    failed = DemoEpisode(
+        "demo_2", "do it", np.zeros((20, 7)), task=TaskStructure(goals), meta={"success": False}
+    )
     with pytest.raises(CurationError, match="subtask 1 is a hold but the task expects a release here"):
         TemplateDescriber().describe(failed, segments)
     early = (Segment(0, 4, kind="hold"), Segment(5, 9, kind="release"))

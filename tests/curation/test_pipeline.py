@@ -14,7 +14,7 @@ from progress_monitor._plan import description_problem
 from spr_reference.curation import (
     CurationError,
     CurationPipeline,
-    Episode,
+    DemoEpisode,
     GoalSpec,
     LabelConfig,
     TaskStructure,
@@ -81,12 +81,12 @@ def test_outlier_in_the_track_does_not_reach_the_labels() -> None:
     clean = CurationPipeline().curate(ep)
     pixels = ep.grip_pixels.copy()
     pixels[7] += 120
-    dirty = CurationPipeline().curate(Episode(**{**ep.__dict__, "grip_pixels": pixels}))
+    dirty = CurationPipeline().curate(DemoEpisode(**{**ep.__dict__, "grip_pixels": pixels}))
     assert np.abs(dirty.points - clean.points).max() <= 1
 
 
 def test_errors_name_the_demo() -> None:
-    ep = Episode(
+    ep = DemoEpisode(
         "demo_5",
         "put it down",
         np.c_[np.zeros((20, 6)), [-1] * 10 + [1] * 10],
@@ -99,7 +99,7 @@ def test_errors_name_the_demo() -> None:
         CurationError, match=re.escape("demo 'demo_5': gripper track: the gripper track has no valid frame")
     ):
         CurationPipeline().curate(
-            Episode("demo_5", "go", np.zeros((4, 7)), grip_pixels=np.full((4, 2), np.nan))
+            DemoEpisode("demo_5", "go", np.zeros((4, 7)), grip_pixels=np.full((4, 2), np.nan))
         )
 
 
@@ -127,7 +127,7 @@ def test_errors_name_the_demo() -> None:
 def test_episode_validation(kwargs: dict[str, object], message: str) -> None:
     base = {"demo_id": "d", "instruction": "go", "actions": np.zeros((4, 7))}
     with pytest.raises(CurationError, match=re.escape(message)):
-        Episode(**{**base, **kwargs})  # type: ignore[arg-type]
+        DemoEpisode(**{**base, **kwargs})  # type: ignore[arg-type]
 
 
 def test_chunk_stays_in_the_record_without_text_actions() -> None:

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from progress_monitor import parse_plan
-from spr_reference.curation import CurationError, CurationPipeline, Episode, GoalSpec, TaskStructure
+from spr_reference.curation import CurationError, CurationPipeline, DemoEpisode, GoalSpec, TaskStructure
 from spr_reference.curation.regrasp import RegraspSegmenter, attempt_ends, labels_with_retries
 from spr_reference.curation.segmentation import GripperSegmenter, Retry, Segment, check_segments
 
@@ -22,12 +22,12 @@ OPEN, HELD, EMPTY = 0.08, 0.006, 0.0008
 
 def _episode(
     runs: list[tuple[int, int, float]], goals: tuple[GoalSpec, ...] = (ON,), width: bool = True
-) -> Episode:
+) -> DemoEpisode:
     """Runs of ``(command, frames, finger gap)``."""
     grip = np.concatenate([np.full(n, float(c)) for c, n, _ in runs])
     gap = np.concatenate([np.full(n, g) for _, n, g in runs])
     n = len(grip)
-    return Episode(
+    return DemoEpisode(
         "demo_0",
         "put the bowl on the plate",
         np.c_[np.zeros((n, 6)), grip],
@@ -167,7 +167,7 @@ def test_an_odd_extra_segment_is_not_an_attempt() -> None:
 
 def test_without_a_task_structure_nothing_is_folded() -> None:
     ep = _episode([(-1, 10, OPEN), (1, 10, HELD), (-1, 10, OPEN), (1, 10, HELD), (-1, 10, OPEN)])
-    ep = Episode(ep.demo_id, ep.instruction, ep.actions, grip_pixels=ep.grip_pixels)
+    ep = DemoEpisode(ep.demo_id, ep.instruction, ep.actions, grip_pixels=ep.grip_pixels)
     assert len(RegraspSegmenter().segment(ep)) == 4
 
 

@@ -10,12 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spr_reference.curation import CurationError, Episode, GripperSegmenter, Segment
+from spr_reference.curation import CurationError, DemoEpisode, GripperSegmenter, Segment
 from spr_reference.curation.segmentation import check_segments, debounced_transitions
 
 
-def _episode(grip: list[float]) -> Episode:
-    return Episode("d", "go", np.c_[np.zeros((len(grip), 6)), grip])
+def _episode(grip: list[float]) -> DemoEpisode:
+    return DemoEpisode("d", "go", np.c_[np.zeros((len(grip), 6)), grip])
 
 
 def _runs(*pairs: tuple[int, int]) -> np.ndarray:
@@ -63,7 +63,7 @@ def test_gripper_segmenter_table(
 
 
 def test_threshold_reads_a_closedness_signal() -> None:
-    ep = Episode("d", "go", np.zeros((8, 7)), gripper=np.array([0.0, 0, 0, 0.9, 0.9, 0.9, 0.2, 0.2]))
+    ep = DemoEpisode("d", "go", np.zeros((8, 7)), gripper=np.array([0.0, 0, 0, 0.9, 0.9, 0.9, 0.2, 0.2]))
     segments = GripperSegmenter(threshold=0.5, min_duration=2).segment(ep)
     assert [(s.end, s.kind) for s in segments] == [(3, "grasp"), (6, "release")]
 

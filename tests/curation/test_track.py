@@ -10,7 +10,7 @@ import pytest
 from spr_reference.curation import (
     CameraProjection,
     CurationError,
-    Episode,
+    DemoEpisode,
     ImageTrack,
     ProjectedTrack,
     TemplateLocator,
@@ -38,7 +38,7 @@ def test_matrix_matches_harness_camera_model() -> None:
 
 def test_projected_track_from_positions() -> None:
     matrix = np.array([[1.0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
-    ep = Episode(
+    ep = DemoEpisode(
         "d",
         "go",
         np.zeros((3, 7)),
@@ -55,7 +55,7 @@ def test_behind_camera_is_nan() -> None:
 
 def test_projected_track_needs_a_source() -> None:
     with pytest.raises(CurationError, match="demo 'd': has neither grip_pixels nor grip_positions"):
-        ProjectedTrack().track(Episode("d", "go", np.zeros((3, 7))))
+        ProjectedTrack().track(DemoEpisode("d", "go", np.zeros((3, 7))))
 
 
 def _blob_frames(centres: np.ndarray, size: int = 48, seed: int = 0) -> np.ndarray:
@@ -76,7 +76,7 @@ def test_template_locator_follows_a_moving_blob() -> None:
     found = locator.locate(frames)
     err = np.linalg.norm(found - (np.floor(centres) + 0.5), axis=1)
     assert err.max() <= 1.5
-    track = ImageTrack(locator).track(Episode("d", "go", np.zeros((15, 7)), frames=frames))
+    track = ImageTrack(locator).track(DemoEpisode("d", "go", np.zeros((15, 7)), frames=frames))
     np.testing.assert_allclose(track, found * 256 / 48)
 
 

@@ -66,3 +66,31 @@ def test_report_files(tmp_path: Path) -> None:
     by_suite = summary["success_vs_length"]["by_suite"]
     assert next(iter(by_suite)) == "nominal" and set(by_suite) == {r["suite"] for r in _records()}
     assert paths["plot"].read_bytes()[:4] == b"\x89PNG"
+
+
+def test_every_report_file_renders_the_one_summary(tmp_path: Path) -> None:
+    """results.json is the summary; the Markdown and the CSV show its numbers, nothing recomputed."""
+    from spr_reference.eval.stats import summarize
+
+    records = _records()
+    paths = write_report(records, tmp_path, command="spr eval --tasks lift")
+    summary = summarize(records, command="spr eval --tasks lift")
+    assert json.loads(paths["json"].read_text()) == json.loads(json.dumps(summary))
+    with paths["csv"].open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["suite"], r["policy"], r["successes"]) for r in rows] == [
+        (r["suite"], r["policy"], str(r["successes"])) for r in summary["success"]
+    ]
+    text = paths["markdown"].read_text()
+    assert text.startswith("# Evaluation results\n\nCommand: `spr eval --tasks lift`\n\n## Success rate")
+    for crashed in summary["crashed"]:
+        assert f"- `{crashed['job_id']}`: {crashed['error']}" in text
+    assert next(iter(summary["success_vs_length"]["by_suite"])) == "nominal"
+
+
+def test_a_run_without_finished_episodes_has_no_curve_and_no_plot(tmp_path: Path) -> None:
+    records = [r for r in _records() if r["status"] != "ok"]
+    paths = write_report(records, tmp_path)
+    summary = json.loads(paths["json"].read_text())
+    assert summary["success_vs_length"] == {"limits": [], "rates": {}, "by_suite": {}}
+    assert not paths["plot"].exists()

@@ -25,7 +25,7 @@ def samples() -> list[Sample]:
 
 
 def _episode(seed: int):  # a two-goal pick-and-place demo with 32 px frames
-    from spr_reference.curation import Episode, GoalSpec, TaskStructure
+    from spr_reference.curation import DemoEpisode, GoalSpec, TaskStructure
 
     rng = np.random.default_rng(seed)
     grip = ([-1.0] * 10 + [1.0] * 10) * 2 + [-1.0] * 5
@@ -34,7 +34,7 @@ def _episode(seed: int):  # a two-goal pick-and-place demo with 32 px frames
     t = np.arange(n)
     knots = np.linspace(0, n - 1, len(waypoints))
     track = np.c_[np.interp(t, knots, waypoints[:, 0]), np.interp(t, knots, waypoints[:, 1])]
-    return Episode(
+    return DemoEpisode(
         demo_id=f"demo_{seed}",
         instruction="put the bowls on the plates",
         actions=np.c_[rng.uniform(-1, 1, size=(n, 6)), grip],

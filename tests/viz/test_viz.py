@@ -12,11 +12,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from progress_monitor import REWIND_INSTRUCTION as REWIND
 from progress_monitor import MonitorConfig, Plan, Point, ProgressMonitor, Subtask
 from spr_reference.viz.annotate import COLORS, FrameInfo, annotate_frame, draw_disc, draw_polyline
 from spr_reference.viz.timeline import (
     FAULT_BANNER_STEPS,
-    REWIND,
     FrameCapture,
     episode_events,
     episode_frames,

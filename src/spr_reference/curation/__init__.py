@@ -31,7 +31,7 @@ from spr_reference.curation.depth import (
     quantise_depth,
 )
 from spr_reference.curation.descriptions import Describer, TemplateDescriber
-from spr_reference.curation.episode import GRID_SIZE, CameraProjection, Episode, GoalSpec, TaskStructure
+from spr_reference.curation.episode import GRID_SIZE, CameraProjection, DemoEpisode, GoalSpec, TaskStructure
 from spr_reference.curation.errors import AnnotationError, CurationError
 from spr_reference.curation.hdf5 import episode_from_demo, read_hdf5_episodes, task_structure_from_settings
 from spr_reference.curation.labels import VARIANTS, FrameLabels, LabelConfig, compute_labels
@@ -65,9 +65,9 @@ __all__ = [
     "CurationError",
     "CurationPipeline",
     "CurationRecord",
+    "DemoEpisode",
     "DepthCodes",
     "Describer",
-    "Episode",
     "FrameLabels",
     "GoalSpec",
     "GripperSegmenter",

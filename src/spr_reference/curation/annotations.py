@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from typing import Any, Final
 
 from progress_monitor import description_problem
-from spr_reference.curation.episode import Episode
+from spr_reference.curation.episode import DemoEpisode
 from spr_reference.curation.errors import AnnotationError
 from spr_reference.curation.segmentation import Segment
 
@@ -158,13 +158,13 @@ class AnnotationSegmenter:
         >>> import numpy as np
         >>> ann = parse_annotations({"format": "spr-annotations", "version": 1,
         ...     "demos": {"d": [{"start": 0, "end": 3}]}})
-        >>> AnnotationSegmenter(ann).segment(Episode("d", "go", np.zeros((5, 7))))[0].end
+        >>> AnnotationSegmenter(ann).segment(DemoEpisode("d", "go", np.zeros((5, 7))))[0].end
         3
     """
 
     annotations: Annotations
 
-    def segment(self, episode: Episode) -> tuple[Segment, ...]:
+    def segment(self, episode: DemoEpisode) -> tuple[Segment, ...]:
         """The annotated segments of ``episode``; raises :class:`AnnotationError` if absent or too long."""
         segments = self.annotations.demos.get(episode.demo_id)
         path = self.annotations.path

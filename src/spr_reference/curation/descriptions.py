@@ -6,7 +6,7 @@ from dataclasses import dataclass, replace
 from typing import Protocol, runtime_checkable
 
 from progress_monitor import description_problem
-from spr_reference.curation.episode import Episode, GoalSpec
+from spr_reference.curation.episode import DemoEpisode, GoalSpec
 from spr_reference.curation.errors import CurationError
 from spr_reference.curation.segmentation import Segment
 
@@ -17,7 +17,7 @@ __all__ = ["Describer", "TemplateDescriber", "expected_subtasks"]
 class Describer(Protocol):
     """Gives every segment a description."""
 
-    def describe(self, episode: Episode, segments: tuple[Segment, ...]) -> tuple[Segment, ...]:
+    def describe(self, episode: DemoEpisode, segments: tuple[Segment, ...]) -> tuple[Segment, ...]:
         """``segments`` with descriptions filled in (those that already have one keep it)."""
         ...
 
@@ -56,7 +56,7 @@ class TemplateDescriber:
     Example:
         >>> import numpy as np
         >>> from spr_reference.curation.episode import TaskStructure
-        >>> ep = Episode("d", "put the bowl on the plate", np.zeros((9, 7)),
+        >>> ep = DemoEpisode("d", "put the bowl on the plate", np.zeros((9, 7)),
         ...              task=TaskStructure((GoalSpec("on", "black bowl", "plate"),)))
         >>> segs = (Segment(0, 3, kind="grasp"), Segment(4, 8, kind="release"))
         >>> [s.description for s in TemplateDescriber().describe(ep, segs)]
@@ -72,7 +72,7 @@ class TemplateDescriber:
         ("hold", "hold it up"),
     )
 
-    def describe(self, episode: Episode, segments: tuple[Segment, ...]) -> tuple[Segment, ...]:
+    def describe(self, episode: DemoEpisode, segments: tuple[Segment, ...]) -> tuple[Segment, ...]:
         """``segments`` with descriptions (see the class docstring)."""
         missing = [i for i, s in enumerate(segments) if s.description is None]
         if not missing and (segments or episode.task is None or not episode.task.goals):
@@ -114,14 +114,14 @@ class TemplateDescriber:
         return tuple(out)
 
     @staticmethod
-    def _checked(text: str, episode: Episode, index: int) -> str:
+    def _checked(text: str, episode: DemoEpisode, index: int) -> str:
         problem = description_problem(text)
         if problem is not None:
             raise CurationError(f"description of subtask {index} {problem}: {text!r}", demo=episode.demo_id)
         return text
 
 
-def _fits(found: str, expected: str, *, last: bool, episode: Episode) -> bool:
+def _fits(found: str, expected: str, *, last: bool, episode: DemoEpisode) -> bool:
     """Whether a segment of kind ``found`` can be the subtask of kind ``expected``.
 
     A final ``hold`` counts as the final ``release`` of a successful episode: the episode stops at

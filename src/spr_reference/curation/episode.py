@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from spr_reference.curation.errors import CurationError
 
-__all__ = ["GRID_SIZE", "CameraProjection", "Episode", "GoalSpec", "TaskStructure"]
+__all__ = ["GRID_SIZE", "CameraProjection", "DemoEpisode", "GoalSpec", "TaskStructure"]
 
 GRID_SIZE: Final = 256
 """Side of the model grid; discrete points are integers in ``[0, GRID_SIZE - 1]``."""
@@ -116,7 +116,7 @@ class CameraProjection:
 
 
 @dataclass(frozen=True)
-class Episode:
+class DemoEpisode:
     """One demonstration, in memory. Validated on construction.
 
     Args:
@@ -143,7 +143,7 @@ class Episode:
             closed on nothing (:mod:`spr_reference.curation.regrasp`).
 
     Example:
-        >>> ep = Episode("demo_0", "lift the cube", np.zeros((4, 7)), grip_pixels=np.zeros((4, 2)))
+        >>> ep = DemoEpisode("demo_0", "lift the cube", np.zeros((4, 7)), grip_pixels=np.zeros((4, 2)))
         >>> ep.length
         4
     """
@@ -227,7 +227,7 @@ class Episode:
 
 
 def _array(
-    episode: Episode, name: str, value: Sequence[Any] | NDArray[Any], ndim: int, allow_nan: bool = False
+    episode: DemoEpisode, name: str, value: Sequence[Any] | NDArray[Any], ndim: int, allow_nan: bool = False
 ) -> NDArray[np.float64]:
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim != ndim:

@@ -1,4 +1,4 @@
-"""Harness HDF5 demonstrations as :class:`~spr_reference.curation.episode.Episode` values.
+"""Harness HDF5 demonstrations as :class:`~spr_reference.curation.episode.DemoEpisode` values.
 
 Reading and validation are the harness's own (:func:`spr_reference.demos.recording.read_demos`);
 this module only maps a validated :class:`~spr_reference.demos.recording.Demo` onto an episode:
@@ -21,7 +21,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from spr_reference.curation.episode import Episode, GoalSpec, TaskStructure
+from spr_reference.curation.episode import DemoEpisode, GoalSpec, TaskStructure
 
 __all__ = [
     "episode_from_demo",
@@ -85,7 +85,7 @@ def task_structure_from_bddl(text: str) -> TaskStructure | None:
     match = _GOAL_SECTION.search(text)
     if match is None:
         return None
-    from spr_reference.expert.scripted import describe  # the harness's own object naming
+    from spr_reference.expert.answer import describe  # the harness's own object naming
 
     goals: list[GoalSpec] = []
     for name, args in _PREDICATE.findall(match.group(1)):
@@ -100,14 +100,14 @@ def task_structure_from_bddl(text: str) -> TaskStructure | None:
 
 def episode_from_demo(
     demo: Any, *, task: TaskStructure | None, source: str = "", task_name: str = ""
-) -> Episode:
+) -> DemoEpisode:
     """An episode from a harness ``Demo`` (see the module docstring for the mapping)."""
     from spr_reference.demos.recording import DEPTH_KEY, IMAGE_KEY, WRIST_KEY
 
     pixels = np.asarray(demo.obs["grip_pixel"], dtype=np.float64)
     pixels[(pixels < 0).any(axis=1)] = np.nan
     frames = demo.obs.get(IMAGE_KEY)
-    return Episode(
+    return DemoEpisode(
         demo_id=demo.name,
         instruction=demo.instruction,
         actions=demo.actions,
@@ -121,7 +121,7 @@ def episode_from_demo(
     )
 
 
-def read_hdf5_episodes(path: str | os.PathLike[str], *, include_failed: bool = False) -> list[Episode]:
+def read_hdf5_episodes(path: str | os.PathLike[str], *, include_failed: bool = False) -> list[DemoEpisode]:
     """Every demo of a harness file as an episode (``/failed`` ones too when asked).
 
     Raises:

@@ -2,9 +2,9 @@
 
 Example:
     >>> import numpy as np
-    >>> from spr_reference.curation.episode import Episode, GoalSpec, TaskStructure
+    >>> from spr_reference.curation.episode import DemoEpisode, GoalSpec, TaskStructure
     >>> grip = np.r_[-np.ones(10), np.ones(10), -np.ones(10)]
-    >>> ep = Episode("demo_0", "put the bowl on the plate", np.c_[np.zeros((30, 6)), grip],
+    >>> ep = DemoEpisode("demo_0", "put the bowl on the plate", np.c_[np.zeros((30, 6)), grip],
     ...              grip_pixels=np.c_[np.linspace(10, 200, 30), np.full(30, 80.0)],
     ...              task=TaskStructure((GoalSpec("on", "bowl", "plate"),)))
     >>> curated = CurationPipeline().curate(ep)
@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from progress_monitor import Plan, PlanError, format_plan
 from spr_reference.curation.depth import DepthCodes
 from spr_reference.curation.descriptions import Describer, TemplateDescriber
-from spr_reference.curation.episode import Episode
+from spr_reference.curation.episode import DemoEpisode
 from spr_reference.curation.errors import CurationError
 from spr_reference.curation.labels import FrameLabels, LabelConfig, compute_labels
 from spr_reference.curation.regrasp import (
@@ -90,7 +90,7 @@ class CuratedEpisode:
     of its own frame (a rewind record, those of the frame it shows).
     """
 
-    episode: Episode
+    episode: DemoEpisode
     segments: tuple[Segment, ...]
     track: NDArray[np.float64]
     points: NDArray[np.int64]
@@ -180,7 +180,7 @@ class CurationPipeline:
     rewind: RewindDataConfig | None = field(default_factory=RewindDataConfig)
     depth: DepthCodes | None = field(default_factory=DepthCodes)
 
-    def curate(self, episode: Episode) -> CuratedEpisode:
+    def curate(self, episode: DemoEpisode) -> CuratedEpisode:
         """Run every step on ``episode``; errors are :class:`CurationError` naming the demo (and frame)."""
         demo = episode.demo_id
         segments = self.segmenter.segment(episode)

@@ -23,6 +23,9 @@ shard file is written to a temporary name and moved into place with ``os.replace
 rewritten (atomically) after every shard, so an interrupted run leaves only complete, listed shards.
 A rerun skips every shard the manifest lists whose files still match their size and hash, and
 refuses to mix settings: a folder written with other settings raises :class:`CurationError`.
+
+Over 400 lines: the writer, the manifest checks and the reader are one on-disk format, described
+once above; split apart, a change to the layout would have to be made in three places.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from numpy.typing import NDArray
 
 from progress_monitor import Plan
 from progress_monitor.atomic import atomic_write, remove_stale_temps
-from spr_reference.curation.episode import Episode
+from spr_reference.curation.episode import DemoEpisode
 from spr_reference.curation.errors import CurationError
 from spr_reference.curation.pipeline import CurationPipeline
 
@@ -155,7 +158,7 @@ def _shard_complete(out: Path, entry: dict[str, Any], demos: list[str]) -> bool:
 
 
 def write_records(
-    episodes: Sequence[Episode],
+    episodes: Sequence[DemoEpisode],
     out_dir: str | os.PathLike[str],
     pipeline: CurationPipeline,
     *,
@@ -205,7 +208,7 @@ def write_records(
     written = skipped = records = 0
     bar = tqdm(total=len(episodes), desc="curate", unit="demo", disable=not progress)
 
-    def resumed(batch: Sequence[Episode]) -> None:
+    def resumed(batch: Sequence[DemoEpisode]) -> None:
         nonlocal skipped
         skipped += 1
         bar.update(len(batch))
@@ -283,12 +286,12 @@ def write_records(
 
 
 def pending_shards(
-    episodes: Sequence[Episode],
+    episodes: Sequence[DemoEpisode],
     demos_per_shard: int,
     out: Path,
     manifest: dict[str, Any],
-    resumed: Callable[[Sequence[Episode]], None],
-) -> Iterator[tuple[str, Sequence[Episode], list[str]]]:
+    resumed: Callable[[Sequence[DemoEpisode]], None],
+) -> Iterator[tuple[str, Sequence[DemoEpisode], list[str]]]:
     """``(name, batch, demo ids)`` of each shard still to write; ``resumed(batch)`` is called for
     each shard the manifest lists complete (same demos, files of the same size and hash)."""
     for s in range((len(episodes) + demos_per_shard - 1) // demos_per_shard):
@@ -302,7 +305,7 @@ def pending_shards(
         yield name, batch, demos
 
 
-def _demo_ids(batch: Sequence[Episode]) -> list[str]:
+def _demo_ids(batch: Sequence[DemoEpisode]) -> list[str]:
     """The ids of a batch; a lazy sequence (``demo_ids``, e.g. a source's) tells them unloaded."""
     ids = getattr(batch, "demo_ids", None)
     return list(ids) if ids is not None else [ep.demo_id for ep in batch]

@@ -27,9 +27,9 @@ the count falls at the failed attempt's close and rises at its regress frame.
 
 Example:
     >>> import numpy as np
-    >>> from spr_reference.curation.episode import Episode, GoalSpec, TaskStructure
+    >>> from spr_reference.curation.episode import DemoEpisode, GoalSpec, TaskStructure
     >>> grip = [-1] * 10 + [1] * 10 + [-1] * 10 + [1] * 10 + [-1] * 10
-    >>> ep = Episode("d", "put the bowl on the plate", np.c_[np.zeros((50, 6)), grip],
+    >>> ep = DemoEpisode("d", "put the bowl on the plate", np.c_[np.zeros((50, 6)), grip],
     ...              task=TaskStructure((GoalSpec("on", "bowl", "plate"),)))
     >>> [(s.kind, s.end, s.retries) for s in RegraspSegmenter().segment(ep)]
     [('grasp', 30, (Retry(end=10, regress=20),)), ('release', 40, ())]
@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from spr_reference.curation.descriptions import expected_subtasks
-from spr_reference.curation.episode import Episode
+from spr_reference.curation.episode import DemoEpisode
 from spr_reference.curation.labels import FrameLabels, LabelConfig, compute_labels
 from spr_reference.curation.segmentation import GripperSegmenter, Retry, Segment, Segmenter
 
@@ -78,7 +78,7 @@ class RegraspSegmenter:
         if self.settle < 0:
             raise ValueError(f"settle must be >= 0, actual value: {self.settle}")
 
-    def segment(self, episode: Episode) -> tuple[Segment, ...]:
+    def segment(self, episode: DemoEpisode) -> tuple[Segment, ...]:
         """The subtasks of ``episode``, failed attempts folded in as retries."""
         segments = tuple(self.base.segment(episode))
         if episode.task is None or not episode.task.goals:
@@ -103,7 +103,7 @@ class RegraspSegmenter:
         merged = _merge(segments, failed, {i: frame for i, (frame, _) in lost.items()})
         return segments if merged is None else merged
 
-    def _lost_at(self, episode: Episode, close: int, open_: int) -> tuple[int, bool]:
+    def _lost_at(self, episode: DemoEpisode, close: int, open_: int) -> tuple[int, bool]:
         """The regress frame of the attempt closing at ``close`` and opening at ``open_``, and
         whether the finger gap showed the gripper empty before it opened."""
         width = episode.gripper_width

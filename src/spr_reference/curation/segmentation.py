@@ -13,7 +13,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from spr_reference.curation.episode import Episode
+from spr_reference.curation.episode import DemoEpisode
 from spr_reference.curation.errors import CurationError
 
 __all__ = ["GripperSegmenter", "Retry", "Segment", "Segmenter", "check_segments", "debounced_transitions"]
@@ -66,7 +66,7 @@ class Segment:
 class Segmenter(Protocol):
     """Splits a demonstration into subtasks."""
 
-    def segment(self, episode: Episode) -> tuple[Segment, ...]:
+    def segment(self, episode: DemoEpisode) -> tuple[Segment, ...]:
         """The subtasks of ``episode``, in time order."""
         ...
 
@@ -117,7 +117,7 @@ class GripperSegmenter:
         hold_at_end: end a final ``"hold"`` subtask at the last frame when the gripper ends closed.
 
     Example:
-        >>> ep = Episode("d", "lift", np.c_[np.zeros((10, 6)), [-1] * 4 + [1] * 6])
+        >>> ep = DemoEpisode("d", "lift", np.c_[np.zeros((10, 6)), [-1] * 4 + [1] * 6])
         >>> [(s.start, s.end, s.kind) for s in GripperSegmenter(min_duration=3).segment(ep)]
         [(0, 4, 'grasp'), (5, 9, 'hold')]
     """
@@ -130,9 +130,9 @@ class GripperSegmenter:
         if self.min_duration < 1:
             raise ValueError(f"min_duration must be >= 1, actual value: {self.min_duration}")
 
-    def segment(self, episode: Episode) -> tuple[Segment, ...]:
+    def segment(self, episode: DemoEpisode) -> tuple[Segment, ...]:
         """The subtasks of ``episode`` (see the class docstring)."""
-        assert episode.gripper is not None  # Episode fills it in
+        assert episode.gripper is not None  # DemoEpisode fills it in
         closed = episode.gripper > self.threshold
         segments: list[Segment] = []
         start = 0

@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 
 from progress_monitor import format_plan
 from progress_monitor.atomic import remove_stale_temps, temp_path
-from spr_reference.curation.episode import Episode
+from spr_reference.curation.episode import DemoEpisode
 from spr_reference.curation.errors import CurationError
 from spr_reference.curation.pipeline import CuratedEpisode, CurationPipeline, CurationRecord
 from spr_reference.curation.records import WriteSummary, _atomic_write, _sha256, pending_shards
@@ -121,7 +121,7 @@ def public_grammar_problem(description: str) -> str | None:
     return None
 
 
-def suite_of(episode: Episode) -> str:
+def suite_of(episode: DemoEpisode) -> str:
     """The output folder of an episode: its ``meta["suite"]``, else the suite of its
     ``meta["task"]`` (``"libero_object/3"``), else :data:`DEFAULT_SUITE`."""
     suite = episode.meta.get("suite")
@@ -202,7 +202,7 @@ def _rows(
 
 
 def write_sprvla(
-    episodes: Sequence[Episode],
+    episodes: Sequence[DemoEpisode],
     out_dir: str | os.PathLike[str],
     pipeline: CurationPipeline,
     *,
@@ -263,7 +263,7 @@ def write_sprvla(
     written = skipped = records = 0
     bar = tqdm(total=len(episodes), desc="sprvla", unit="demo", disable=not progress)
 
-    def resumed(batch: Sequence[Episode]) -> None:
+    def resumed(batch: Sequence[DemoEpisode]) -> None:
         nonlocal skipped
         skipped += 1
         bar.update(len(batch))

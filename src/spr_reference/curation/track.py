@@ -13,7 +13,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
-from spr_reference.curation.episode import GRID_SIZE, Episode
+from spr_reference.curation.episode import GRID_SIZE, DemoEpisode
 from spr_reference.curation.errors import CurationError
 
 __all__ = ["ImageTrack", "Locator", "ProjectedTrack", "TemplateLocator", "TrackSource", "to_gray"]
@@ -23,7 +23,7 @@ __all__ = ["ImageTrack", "Locator", "ProjectedTrack", "TemplateLocator", "TrackS
 class TrackSource(Protocol):
     """Gives the gripper's grid track of an episode."""
 
-    def track(self, episode: Episode) -> NDArray[np.float64]:
+    def track(self, episode: DemoEpisode) -> NDArray[np.float64]:
         """The ``(T, 2)`` grid track (NaN where unknown)."""
         ...
 
@@ -42,12 +42,12 @@ class ProjectedTrack:
     """The exact track: the episode's grid pixels, or its 3D grip positions through its camera.
 
     Example:
-        >>> ep = Episode("d", "go", np.zeros((2, 7)), grip_pixels=np.array([[1.0, 2.0], [3.0, 4.0]]))
+        >>> ep = DemoEpisode("d", "go", np.zeros((2, 7)), grip_pixels=np.array([[1.0, 2.0], [3.0, 4.0]]))
         >>> ProjectedTrack().track(ep).tolist()
         [[1.0, 2.0], [3.0, 4.0]]
     """
 
-    def track(self, episode: Episode) -> NDArray[np.float64]:
+    def track(self, episode: DemoEpisode) -> NDArray[np.float64]:
         """The exact ``(T, 2)`` grid track of ``episode``."""
         if episode.grip_pixels is not None:
             return np.array(episode.grip_pixels, dtype=np.float64)
@@ -65,7 +65,7 @@ class ImageTrack:
 
     locator: Locator
 
-    def track(self, episode: Episode) -> NDArray[np.float64]:
+    def track(self, episode: DemoEpisode) -> NDArray[np.float64]:
         """The ``(T, 2)`` grid track located in ``episode.frames``."""
         if episode.frames is None:
             raise CurationError("has no frames to locate the gripper in", demo=episode.demo_id)

@@ -1,4 +1,8 @@
-"""Write the evaluation report: success table (Markdown, CSV, JSON), drops, rewind stats, the plot."""
+"""Write the evaluation report: success table (Markdown, CSV, JSON), drops, rewind stats, the plot.
+
+The statistics are computed once (:func:`spr_reference.eval.stats.summarize`, which is
+``results.json``); every other file renders that summary.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from progress_monitor.atomic import atomic_path, atomic_write
-from spr_reference.eval.stats import rewind_stats, success_curve, success_table, suite_drops
+from spr_reference.eval.stats import summarize
 
 __all__ = ["write_report"]
 
@@ -19,10 +23,12 @@ def _pct(value: float | None) -> str:
     return "-" if value is None else f"{100 * value:.1f}"
 
 
-def _markdown(rows: list[dict[str, Any]], drops: list[dict[str, Any]], rewinds: list[dict[str, Any]]) -> str:
+def _markdown(summary: dict[str, Any], not_run: Sequence[str]) -> str:
+    rows, drops, rewinds = summary["success"], summary["drops"], summary["rewinds"]
     lines = [
         "# Evaluation results",
         "",
+        *([f"Command: `{summary['command']}`", ""] if summary["command"] else []),
         "## Success rate (%, 95% Wilson interval)",
         "",
         "| task | suite | policy | success | 95% CI | n | crashed | resolved as |",
@@ -62,31 +68,32 @@ def _markdown(rows: list[dict[str, Any]], drops: list[dict[str, Any]], rewinds: 
             f"{s['episodes_with_trigger']} | {s['recovered_after_rewind']} | {s['paired']} | "
             f"{opt('unneeded_trigger_episodes')} | {opt('rescued')} | {opt('lost')} |"
         )
-    return "\n".join(lines) + "\n"
+    text = "\n".join(lines) + "\n"
+    if summary["crashed"]:
+        text += "\n## Crashed episodes\n\n" + "\n".join(
+            f"- `{c['job_id']}`: {c['error']}" for c in summary["crashed"]
+        )
+        text += "\n"
+    if not_run:
+        text += "\n## Not run\n\n" + "\n".join(f"- {line}" for line in not_run) + "\n"
+    return text
 
 
-def _suites(records: Sequence[dict[str, Any]]) -> list[str]:
-    """The suites in the records, nominal first, then in name order."""
-    names = {r["suite"] for r in records if r.get("status") == "ok"}
-    return sorted(names, key=lambda name: (name != "nominal", name))
-
-
-def _plot(records: Sequence[dict[str, Any]], path: Path) -> list[int]:
+def _plot(curves: dict[str, Any], path: Path) -> None:
     """One panel per suite (nominal first): success rate against the episode length limit."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    top = max((r["max_steps"] for r in records if r.get("status") == "ok"), default=0)
-    limits = sorted({max(1, round(top * f / 20)) for f in range(1, 21)}) if top else []
-    suites = _suites(records)
+    limits, by_suite = curves["limits"], curves["by_suite"]
+    suites = list(by_suite)
     cols = min(4, len(suites))
     rows = -(-len(suites) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.0 * rows), dpi=120, squeeze=False,
                              sharex=True, sharey=True)  # fmt: skip
     for ax, suite in zip(axes.flat, suites, strict=False):
-        for policy, values in success_curve(records, limits, suite=suite).items():
+        for policy, values in by_suite[suite].items():
             ax.plot(limits, [100 * v for v in values], marker="o", markersize=2.5, label=policy)
         ax.set_title(suite, fontsize=10)
         ax.set_ylim(-2, 102)
@@ -106,7 +113,6 @@ def _plot(records: Sequence[dict[str, Any]], path: Path) -> list[int]:
             fig.savefig(tmp, format="png")
     finally:
         plt.close(fig)
-    return limits
 
 
 def write_report(
@@ -131,44 +137,21 @@ def write_report(
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = success_table(records)
-    drops = suite_drops(rows)
-    rewinds = rewind_stats(records)
+    summary = summarize(records, command=command)
     paths = {
         "markdown": out / "results.md",
         "csv": out / "results.csv",
         "json": out / "results.json",
         "plot": out / "success_vs_length.png",
     }
-    text = _markdown(rows, drops, rewinds)
-    if command:
-        text = text.replace("# Evaluation results\n", f"# Evaluation results\n\nCommand: `{command}`\n", 1)
-    crashed = [r for r in records if r.get("status") != "ok"]
-    if crashed:
-        text += "\n## Crashed episodes\n\n" + "\n".join(
-            f"- `{r['job_id']}`: {r.get('error')}" for r in crashed
-        )
-        text += "\n"
-    if not_run:
-        text += "\n## Not run\n\n" + "\n".join(f"- {line}" for line in not_run) + "\n"
-    atomic_write(paths["markdown"], text)
+    atomic_write(paths["markdown"], _markdown(summary, not_run))
+    rows = summary["success"]
     table = io.StringIO(newline="")
     writer = csv.DictWriter(table, fieldnames=list(rows[0]) if rows else ["task"])
     writer.writeheader()
     writer.writerows(rows)
     atomic_write(paths["csv"], table.getvalue())
-    limits = _plot(records, paths["plot"]) if any(r.get("status") == "ok" for r in records) else []
-    summary = {
-        "command": command,
-        "success": rows,
-        "drops": drops,
-        "rewinds": rewinds,
-        "success_vs_length": {
-            "limits": limits,
-            "rates": success_curve(records, limits),
-            "by_suite": {suite: success_curve(records, limits, suite=suite) for suite in _suites(records)},
-        },
-        "crashed": [{"job_id": r["job_id"], "error": r.get("error")} for r in crashed],
-    }
+    if summary["success_vs_length"]["by_suite"]:
+        _plot(summary["success_vs_length"], paths["plot"])
     atomic_write(paths["json"], json.dumps(summary, indent=2))
     return paths

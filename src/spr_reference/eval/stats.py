@@ -33,7 +33,16 @@ from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-__all__ = ["rewind_stats", "success_curve", "success_table", "suite_drops", "wilson_interval"]
+__all__ = [
+    "length_limits",
+    "rewind_stats",
+    "success_curve",
+    "success_table",
+    "suite_drops",
+    "suites",
+    "summarize",
+    "wilson_interval",
+]
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -185,3 +194,40 @@ def rewind_stats(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             }
         )
     return out
+
+
+def suites(records: Sequence[dict[str, Any]]) -> list[str]:
+    """The suites of the finished episodes, nominal first, then in name order."""
+    names = {r["suite"] for r in _ok(records)}
+    return sorted(names, key=lambda name: (name != "nominal", name))
+
+
+def length_limits(records: Sequence[dict[str, Any]]) -> list[int]:
+    """The max episode lengths the success curve is read at: 20 steps up to the longest limit run."""
+    top = max((r["max_steps"] for r in _ok(records)), default=0)
+    return sorted({max(1, round(top * f / 20)) for f in range(1, 21)}) if top else []
+
+
+def summarize(records: Sequence[dict[str, Any]], *, command: str | None = None) -> dict[str, Any]:
+    """Every statistic of a run, computed once (``results.json``; the report renders it).
+
+    Keys: ``command``, ``success`` (:func:`success_table`), ``drops`` (:func:`suite_drops`),
+    ``rewinds`` (:func:`rewind_stats`), ``success_vs_length`` (``limits``, pooled ``rates``,
+    ``by_suite``: :func:`success_curve`), ``crashed`` (``job_id``, ``error``).
+    """
+    rows = success_table(records)
+    limits = length_limits(records)
+    return {
+        "command": command,
+        "success": rows,
+        "drops": suite_drops(rows),
+        "rewinds": rewind_stats(records),
+        "success_vs_length": {
+            "limits": limits,
+            "rates": success_curve(records, limits),
+            "by_suite": {suite: success_curve(records, limits, suite=suite) for suite in suites(records)},
+        },
+        "crashed": [
+            {"job_id": r["job_id"], "error": r.get("error")} for r in records if r.get("status") != "ok"
+        ],
+    }

@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from spr_reference.sim.model_edits import ModelEdits
+from spr_reference.sim.observation import ObjectPose
 from spr_reference.sim.scene import SceneQueries
 from spr_reference.sim.textures import surface_textures
 
@@ -27,6 +29,22 @@ class SceneEdits(SceneQueries):
 
     _arm_qpos_idx: NDArray[np.int64]
     _arm_qvel_idx: NDArray[np.int64]
+    _edits: ModelEdits
+
+    @property
+    def distractors(self) -> tuple[str, ...]:
+        """Root bodies of the distractor objects in the model (none without a distractor)."""
+        return self._edits.distractor_bodies
+
+    def distractor_pose(self, k: int = 0) -> ObjectPose:
+        """World pose of distractor ``k``."""
+        if not 0 <= k < len(self.distractors):
+            raise IndexError(
+                f"distractor index must be in [0, {len(self.distractors) - 1}], actual value: {k}"
+            )
+        body = self.sim.model.body_name2id(self.distractors[k])
+        data = self.sim.data
+        return ObjectPose(np.array(data.body_xpos[body]), np.array(data.body_xquat[body]))
 
     @property
     def arm_qpos_index(self) -> NDArray[np.int64]:
@@ -106,6 +124,14 @@ class SceneEdits(SceneQueries):
                 model.mat_rgba[mat] = model.mat_rgba[mat] * rgba
             else:
                 model.geom_rgba[g, :3] = model.geom_rgba[g, :3] * rgba[:3]
+
+    def texture_shape(self, texid: int) -> tuple[int, int, int]:
+        """``(height, width, channels)`` of texture ``texid`` of the model."""
+        return self._edits.textures.shape(self.sim, texid)
+
+    def write_texture(self, texid: int, image: NDArray[np.uint8]) -> None:
+        """Overwrite texture ``texid`` with an RGB image (and upload it); undone at the next reset."""
+        self._edits.textures.write(self.sim, texid, image)
 
     def surface_textures(self, surface: str) -> list[int]:
         """Ids of the colour textures of the surfaces named like ``surface`` (see

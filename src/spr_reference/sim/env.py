@@ -112,21 +112,6 @@ class SimEnv(SceneEdits):
         """Control steps since the last reset."""
         return self._step
 
-    @property
-    def distractors(self) -> tuple[str, ...]:
-        """Root bodies of the distractor objects in the model (none without a distractor)."""
-        return self._edits.distractor_bodies
-
-    def distractor_pose(self, k: int = 0) -> ObjectPose:
-        """World pose of distractor ``k``."""
-        if not 0 <= k < len(self.distractors):
-            raise IndexError(
-                f"distractor index must be in [0, {len(self.distractors) - 1}], actual value: {k}"
-            )
-        body = self.sim.model.body_name2id(self.distractors[k])
-        data = self.sim.data
-        return ObjectPose(np.array(data.body_xpos[body]), np.array(data.body_xquat[body]))
-
     def settings(self) -> dict[str, Any]:
         """Task, env settings and perturbations as a JSON-ready dict (for recordings).
 
@@ -297,14 +282,6 @@ class SimEnv(SceneEdits):
             spec.apply(self, rng)
             self.instruction = spec.instruction(self.instruction, rng)
             self._image_specs.append((spec, rng))
-
-    def texture_shape(self, texid: int) -> tuple[int, int, int]:
-        """``(height, width, channels)`` of texture ``texid`` of the model."""
-        return self._edits.textures.shape(self.sim, texid)
-
-    def write_texture(self, texid: int, image: NDArray[np.uint8]) -> None:
-        """Overwrite texture ``texid`` with an RGB image (and upload it); undone at the next reset."""
-        self._edits.textures.write(self.sim, texid, image)
 
     # -- acting -------------------------------------------------------------------------------
 

@@ -25,9 +25,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from progress_monitor import install_hint
+from progress_monitor import REWIND_INSTRUCTION, install_hint
 from progress_monitor.atomic import atomic_path
-from spr_reference.viz.timeline import REWIND, FrameCapture, episode_events, query_at, query_info
+from spr_reference.viz.timeline import FrameCapture, episode_events, query_at, query_info
 
 __all__ = ["save_rerun"]
 
@@ -100,8 +100,11 @@ def _record(rr: Any, result: Any, capture: FrameCapture, path: Path, app_id: str
         rec.set_time("step", sequence=q.step)
         rec.set_time("query", sequence=i)
         info = query_info(q)
-        rec.log("instruction", rr.TextLog(q.instruction, level="WARN" if q.instruction == REWIND else "INFO"))
-        rec.log("monitor/rewinding", rr.Scalars(1.0 if q.instruction == REWIND else 0.0))
+        rec.log(
+            "instruction",
+            rr.TextLog(q.instruction, level="WARN" if q.instruction == REWIND_INSTRUCTION else "INFO"),
+        )
+        rec.log("monitor/rewinding", rr.Scalars(1.0 if q.instruction == REWIND_INSTRUCTION else 0.0))
         if info.count is not None:
             rec.log("plan/remaining", rr.Scalars(float(info.count)))
         if info.subtasks:

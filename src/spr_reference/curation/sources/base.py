@@ -30,7 +30,7 @@ from typing import Any, Final, Literal, Protocol, overload, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from spr_reference.curation.episode import Episode
+from spr_reference.curation.episode import DemoEpisode
 from spr_reference.curation.errors import CurationError
 
 __all__ = [
@@ -141,7 +141,7 @@ class DemoSource(Protocol):
         """Every demonstration, in a fixed order (from metadata only)."""
         ...
 
-    def load(self, ref: DemoRef) -> Episode:
+    def load(self, ref: DemoRef) -> DemoEpisode:
         """One demonstration as an episode, aligned and in the harness orientation."""
         ...
 
@@ -155,7 +155,7 @@ class DemoSource(Protocol):
         ...
 
 
-class LazyEpisodes(Sequence[Episode]):
+class LazyEpisodes(Sequence[DemoEpisode]):
     """The episodes of a source as a sequence that loads each one when it is indexed.
 
     ``demo_ids`` are known without loading anything, so a resumed curation skips finished
@@ -180,16 +180,16 @@ class LazyEpisodes(Sequence[Episode]):
         return len(self.refs)
 
     @overload
-    def __getitem__(self, index: int) -> Episode: ...
+    def __getitem__(self, index: int) -> DemoEpisode: ...
 
     @overload
     def __getitem__(self, index: slice) -> LazyEpisodes: ...
 
-    def __getitem__(self, index: int | slice) -> Episode | LazyEpisodes:
+    def __getitem__(self, index: int | slice) -> DemoEpisode | LazyEpisodes:
         if isinstance(index, slice):
             return LazyEpisodes(self.source, self.refs[index])
         return self.source.load(self.refs[index])
 
-    def __iter__(self) -> Iterator[Episode]:
+    def __iter__(self) -> Iterator[DemoEpisode]:
         for ref in self.refs:
             yield self.source.load(ref)

@@ -97,7 +97,7 @@ def _open(args: argparse.Namespace) -> Any:
 
 def run_sources(args: argparse.Namespace) -> int:
     """Curate a dataset into records or SPRVLA examples; raises what ``run_curate`` reports."""
-    from spr_reference.curation.cli import _settings, build_pipeline, clear_records_folder
+    from spr_reference.curation.curate_steps import build_pipeline, clear_records_folder, settings_of
     from spr_reference.curation.preview import write_previews
     from spr_reference.curation.records import RecordDataset, write_records
     from spr_reference.curation.sources import LazyEpisodes
@@ -108,11 +108,11 @@ def run_sources(args: argparse.Namespace) -> int:
         from spr_reference.curation.hdf5 import read_hdf5_episodes
 
         episodes: Any = read_hdf5_episodes(args.demos, include_failed=args.include_failed)
-        settings = _settings(args, episodes)
+        settings = settings_of(args, episodes)
     else:
         source = _open(args)
         episodes = LazyEpisodes(source)
-        settings = {**_settings(args, []), "source": source.settings(), "wrist": not args.no_wrist}
+        settings = {**settings_of(args, []), "source": source.settings(), "wrist": not args.no_wrist}
     pipeline = build_pipeline(args, [])
     if args.overwrite:  # only now that the input has been opened
         clear_records_folder(args.out, keep=[args.demos, args.annotations])

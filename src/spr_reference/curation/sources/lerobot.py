@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from progress_monitor import install_hint
-from spr_reference.curation.episode import Episode
+from spr_reference.curation.episode import DemoEpisode
 from spr_reference.curation.sources.base import DemoRef, SourceError, _check_orientation, to_policy_frames
 from spr_reference.curation.sources.scene import LiberoScenes, Scenes
 from spr_reference.curation.sources.video import decode_frames
@@ -279,7 +279,7 @@ class LeRobotSource:
             raise SourceError(str(self.root / "meta" / "info.json"), f"feature {key!r} needs a 3-D shape")
         return (shape[1], shape[2]) if names[:1] and names[0].startswith("channel") else (shape[0], shape[1])
 
-    def load(self, ref: DemoRef) -> Episode:
+    def load(self, ref: DemoRef) -> DemoEpisode:
         """One episode in the harness orientation (see the module docstring)."""
         columns = ["episode_index", "frame_index", "timestamp", self.state_key, self.action_key]
         cameras = [k for k in (self.image_key, self.wrist_key) if k is not None]
@@ -314,7 +314,7 @@ class LeRobotSource:
         frames = self._frames(ref, self.image_key, data, n)
         wrist = self._frames(ref, self.wrist_key, data, n) if self.wrist_key else None
         height, width = frames.shape[1:3]
-        return Episode(
+        return DemoEpisode(
             demo_id=ref.demo_id,
             instruction=ref.instruction,
             actions=actions,

@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from progress_monitor import install_hint
-from spr_reference.curation.episode import Episode, TaskStructure
+from spr_reference.curation.episode import DemoEpisode, TaskStructure
 from spr_reference.curation.hdf5 import task_structure_from_bddl
 from spr_reference.curation.sources.base import DemoRef, SourceError, to_policy_frames
 from spr_reference.curation.sources.scene import LIBERO_SUITES, LiberoScenes, Scenes
@@ -174,7 +174,7 @@ class Hdf5DemoSource:
             actions = self._read(self._group(fh, ref), "actions", ref, 7).astype(np.float64)
         return actions[1:] if self.obs_after else actions
 
-    def load(self, ref: DemoRef) -> Episode:
+    def load(self, ref: DemoRef) -> DemoEpisode:
         """One demo as an aligned episode in the harness orientation (see the module docstring)."""
         file = Path(ref.where["file"])
         with self._open(file) as fh:
@@ -222,7 +222,7 @@ class Hdf5DemoSource:
                 demo=ref.demo_id,
             )
         height, width = frames.shape[1:3]
-        return Episode(
+        return DemoEpisode(
             demo_id=ref.demo_id,
             instruction=info.instruction,
             actions=actions,
