@@ -191,3 +191,29 @@ def test_the_reason_rule_reads_docstrings() -> None:
     assert REASON.search("A module.\n\nOver 400 lines: one grammar.")
     assert not REASON.search("A module.\n\nOver 400 lines:")
     assert not REASON.search("It is over 400 lines: no.")
+
+
+def _members(protocol: type) -> set[str]:
+    names = {n for n in vars(protocol) if not n.startswith("_")}
+    return names | set(getattr(protocol, "__annotations__", {}))
+
+
+def test_the_env_offers_everything_a_perturbation_may_touch() -> None:
+    """SimEnv implements PerturbationTarget; the specs implement Perturbation and ModelExtension."""
+    pytest.importorskip("numpy")
+    pytest.importorskip("pydantic")
+    import inspect
+
+    from spr_reference.conditions.perturbations import Distractor, Paraphrase, PerturbationSet
+    from spr_reference.sim.env import SimEnv
+    from spr_reference.sim.perturbable import ModelExtension, Perturbation, Perturbations, PerturbationTarget
+
+    set_in_init = set(re.findall(r"self\.(\w+)(?::[^=\n]*)? = ", inspect.getsource(SimEnv.__init__)))
+    assert {"task", "config", "goals"} <= set_in_init
+    assert sorted(_members(PerturbationTarget) - set(dir(SimEnv)) - set_in_init) == []
+    for spec in (Distractor(), Paraphrase()):
+        assert sorted(_members(Perturbation) - set(dir(spec))) == []
+    assert sorted(_members(ModelExtension) - set(dir(Distractor()))) == []
+    assert sorted(_members(Perturbations) - set(dir(PerturbationSet()))) == []
+    assert Distractor(count=2).bodies == ("distractor0_main", "distractor1_main")
+    assert PerturbationSet(items=[Distractor()]).extension == Distractor()
