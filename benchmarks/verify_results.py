@@ -29,12 +29,24 @@ from spr_reference.eval.episode import close_envs
 COMPARED = ("success", "steps", "success_step", "rewinds")
 
 
-def rerun(record: dict[str, object], log_dir: str) -> dict[str, object]:
-    """Run the recorded row's episode again, with the shipped checkpoints."""
+def job_from_record(record: dict[str, object], log_dir: str) -> EpisodeJob:
+    """The job that recorded ``record``, with the shipped checkpoints and logs under ``log_dir``.
+
+    A row of a named monitor config records it as ``{"name": NAME, **config}``; the job takes it
+    back as ``(NAME, config JSON)``, the form ``spr eval`` hands its workers.
+    """
     fields = {f.name for f in dataclasses.fields(EpisodeJob)}
     recorded = {k: record[k] for k in fields if k in record}  # older rows lack newer fields' defaults
-    job = EpisodeJob(**{**recorded, "checkpoints": None, "log_dir": log_dir})
-    return run_job(job)
+    named = recorded.get("monitor_config")
+    if isinstance(named, dict):
+        config = {k: v for k, v in named.items() if k != "name"}
+        recorded["monitor_config"] = (str(named["name"]), json.dumps(config))
+    return EpisodeJob(**{**recorded, "checkpoints": None, "log_dir": log_dir})
+
+
+def rerun(record: dict[str, object], log_dir: str) -> dict[str, object]:
+    """Run the recorded row's episode again, with the shipped checkpoints."""
+    return run_job(job_from_record(record, log_dir))
 
 
 def main() -> int:

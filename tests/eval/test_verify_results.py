@@ -1,0 +1,54 @@
+"""benchmarks/verify_results.py rebuilds the job of a recorded row, named monitor configs included."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from progress_monitor import MonitorConfig
+
+_SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "verify_results.py"
+
+
+@pytest.fixture(scope="module")
+def verify():
+    spec = importlib.util.spec_from_file_location("verify_results", _SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+ROW = {
+    "job_id": "libero_object/8|nominal|spr+calibrated|0046",
+    "task": "libero_object/8",
+    "suite": "nominal",
+    "policy": "spr+calibrated",
+    "episode": 46,
+    "seed": 123,
+    "max_steps": 560,
+    "image_size": 128,
+    "checkpoints": "/somewhere/else",
+    "preset": "paper",
+    "log_dir": "/old/logs",
+    "success": True,
+}
+
+
+def test_a_row_of_a_named_monitor_config_gives_back_its_name_and_config(verify) -> None:
+    config = MonitorConfig.preset("paper").model_dump(mode="json")
+    row = {**ROW, "monitor_config": {"name": "calibrated", **config}}
+    job = verify.job_from_record(row, "/new/logs")
+    name, text = job.monitor_config
+    assert name == "calibrated"
+    assert MonitorConfig.model_validate_json(text) == MonitorConfig.preset("paper")
+    assert (job.checkpoints, job.log_dir, job.job_id) == (None, "/new/logs", ROW["job_id"])
+
+
+def test_a_row_without_a_named_config_runs_without_one(verify) -> None:
+    job = verify.job_from_record(dict(ROW), "/new/logs")
+    assert job.monitor_config is None
+    assert json.loads(json.dumps(job.seed)) == 123
