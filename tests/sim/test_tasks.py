@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from spr_reference.sim.env import SimEnv
-from spr_reference.sim.tasks import EXPERT_TASKS, UnknownTaskError, get_task, libero_suites
+from spr_reference.sim.tasks import EXPERT_TASKS, UnknownTaskError, bddl_language, get_task, libero_suites
 
 pytestmark = pytest.mark.sim
 
@@ -31,6 +32,34 @@ def test_libero_pro_suites_are_registered() -> None:
         "libero_10_lan",
     } <= suites
     assert get_task("libero_object_lan/0").family == "libero"
+
+
+@pytest.mark.parametrize(
+    ("name", "instruction"),
+    [
+        # a paraphrase and a changed task live only in the variant's BDDL (same file name as nominal)
+        ("libero_object_lan/0", "grab alphabet soup and put it into basket"),
+        ("libero_object_task/0", "Pick the cream cheese and place it in the basket"),
+        ("libero_10_lan/0", "place alphabet soup and tomato sauce into basket"),
+        ("libero_goal_task/0", "open the bottom drawer of the cabinet"),
+        # variants that leave the language alone keep the registry's text, as nominal does
+        ("libero_object_swap/0", "pick up the alphabet soup and place it in the basket"),
+        ("libero_object_object/0", "pick up the alphabet soup and place it in the basket"),
+        ("libero_object/0", "pick up the alphabet soup and place it in the basket"),
+    ],
+)
+def test_libero_pro_variants_are_served_the_language_of_their_bddl(name: str, instruction: str) -> None:
+    assert get_task(name).instruction == instruction
+
+
+def test_a_bddl_without_language_is_named(tmp_path: Path) -> None:
+    bddl = tmp_path / "broken.bddl"
+    bddl.write_text("(define (problem x)\n  (:domain robosuite)\n)")
+    message = f"BDDL file {bddl} has no (:language ...) instruction"
+    with pytest.raises(UnknownTaskError, match=re.escape(message)):
+        bddl_language(str(bddl))
+    bddl.write_text("(define (problem x)\n  (:language   pick the\n  soup )\n)")
+    assert bddl_language(str(bddl)) == "pick the soup"
 
 
 @pytest.mark.parametrize(

@@ -13,6 +13,7 @@ import functools
 import io
 import logging
 import os
+import re
 from dataclasses import dataclass
 from typing import Final, Literal
 
@@ -26,6 +27,7 @@ __all__ = [
     "ROBOSUITE_TASKS",
     "TaskSpec",
     "UnknownTaskError",
+    "bddl_language",
     "get_task",
     "libero_suites",
 ]
@@ -164,7 +166,45 @@ def get_task(name: str) -> TaskSpec:
         )
     base = suite_name.split("_with_")[0]
     steps = next((v for k, v in _LIBERO_STEP_LIMITS.items() if base.startswith(k)), 520)
-    return TaskSpec(name, "libero", task.language, steps, suite=suite_name, index=index, bddl_file=bddl)
+    instruction = _variant_instruction(bddl_root, suite_name, task.bddl_file, bddl) or task.language
+    return TaskSpec(name, "libero", instruction, steps, suite=suite_name, index=index, bddl_file=bddl)
+
+
+_BDDL_LANGUAGE: Final = re.compile(r"\(:language\s+([^)]*)\)")
+_BASE_SUITES: Final = ("libero_spatial", "libero_object", "libero_goal", "libero_10", "libero_90")
+
+
+def bddl_language(path: str) -> str:
+    """The ``(:language ...)`` instruction of a BDDL problem file.
+
+    Raises:
+        UnknownTaskError: the file has no ``(:language ...)`` entry (the message names the file).
+    """
+    with open(path, encoding="utf-8") as handle:
+        match = _BDDL_LANGUAGE.search(handle.read())
+    if match is None or not match.group(1).strip():
+        raise UnknownTaskError(f"BDDL file {path} has no (:language ...) instruction")
+    return " ".join(match.group(1).split())
+
+
+def _variant_instruction(bddl_root: str, suite: str, filename: str, bddl: str) -> str | None:
+    """The instruction of a LIBERO-PRO variant whose BDDL rewrites its task's language, else ``None``.
+
+    LIBERO's registry derives every task's language from its file name, and a LIBERO-PRO variant
+    keeps the file name of the task it perturbs: ``libero_object_lan`` paraphrases the instruction
+    and ``libero_object_task`` changes the task, both only in the BDDL's ``(:language ...)``. A
+    variant whose BDDL language differs from its base suite's file of the same name is served that
+    language; every other task keeps the registry's (the text the benchmark's evaluations give a
+    policy, and what our models were trained on).
+    """
+    base = next((b for b in _BASE_SUITES if suite.startswith(b + "_")), None)
+    if base is None:
+        return None
+    nominal = os.path.join(bddl_root, base, filename)
+    if not os.path.isfile(nominal):
+        return None
+    variant = bddl_language(bddl)
+    return variant if variant.casefold() != bddl_language(nominal).casefold() else None
 
 
 def libero_init_states(task: TaskSpec) -> object:
