@@ -35,7 +35,7 @@ from spr_reference.sim.build import (
 )
 from spr_reference.sim.camera import CameraModel, ProjectedPoint, free_render_context, to_policy_image
 from spr_reference.sim.edits import SceneEdits
-from spr_reference.sim.frames import render_raw
+from spr_reference.sim.frames import render_raw, set_offscreen_samples
 from spr_reference.sim.model_edits import ModelEdits
 from spr_reference.sim.observation import EnvConfig, Goal, ObjectPose, Observation
 from spr_reference.sim.perturbable import ModelExtension, Perturbations
@@ -90,8 +90,14 @@ class SimEnv(SceneEdits):
         self._edits: Final = ModelEdits(self.sim)
         self._closes_at_exit = False
         self._closed = False
+        self._apply_render_samples()
         self._bind_model()
         self.goals: Final = find_goals(task, self._rs)
+
+    def _apply_render_samples(self) -> None:
+        """Give the current model the config's multisample count (``None``: leave it untouched)."""
+        if self.config.render_samples is not None:
+            set_offscreen_samples(self.sim, self.config.render_samples)
 
     def _bind_model(self) -> None:
         """Look up ids and defaults in the current model (after construction or a rebuild)."""
@@ -263,6 +269,7 @@ class SimEnv(SceneEdits):
         _ = self.init_states  # made in (and for) the base model, before any edit
         self._sample_fixture_pose()
         self._edits.rebuild(self._rs, extension)
+        self._apply_render_samples()  # the rebuilt model and renderer have the MJCF's count
         self._bind_model()
         if not self._closes_at_exit:
             # The new GL context would otherwise be freed after robosuite's atexit eglTerminate.

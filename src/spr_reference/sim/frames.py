@@ -16,6 +16,9 @@ shadows, a visible reflective plane or box with reflections on, a camera with a 
 size, or no hidden geom group left in the render options. ``render_raw(..., cull=False)`` is the
 unculled call, for comparisons.
 
+:func:`set_offscreen_samples` changes the multisample count of the offscreen frames (which does
+change the pixels).
+
 Example:
     >>> rgb = render_raw(env.sim, "agentview", 128, 128)  # doctest: +SKIP
     >>> rgb.shape  # doctest: +SKIP
@@ -30,7 +33,7 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["CULL_MARGIN", "cullable", "outside_view", "render_raw"]
+__all__ = ["CULL_MARGIN", "cullable", "outside_view", "render_raw", "set_offscreen_samples"]
 
 CULL_MARGIN: Final = 0.02
 """Metres added to every bounding sphere before the frustum test (keeps the test conservative)."""
@@ -140,3 +143,27 @@ def render_raw(
                 model.geom_group[:] = groups
         mujoco.mjr_render(mujoco.MjrRect(0, 0, width, height), context.scn, context.con)
         return context.read_pixels(width, height, depth=depth)
+
+
+def set_offscreen_samples(sim: Any, samples: int) -> None:
+    """Render ``sim``'s offscreen frames with ``samples`` multisamples per pixel from now on.
+
+    Sets the model's ``vis.quality.offsamples``; MuJoCo reads it when it makes a render context,
+    so an offscreen context that already exists is made again (its buffers at the current offscreen
+    size, the model's current textures uploaded), under robosuite's render lock and in the
+    simulator's own GL context. A simulator without a renderer yet makes its context with it.
+
+    Args:
+        sim: a robosuite 1.4 ``MjSim``.
+        samples: multisamples per pixel (``0``: none; the GL driver may round it up).
+    """
+    from robosuite.utils.binding_utils import _MjSim_render_lock
+
+    sim.model._model.vis.quality.offsamples = samples
+    context = getattr(sim, "_render_context_offscreen", None)
+    if context is None or getattr(context, "gl_ctx", None) is None:
+        return
+    with _MjSim_render_lock:
+        context.gl_ctx.make_current()
+        context.con.free()  # in this GL context: the old context's buffers, not another env's
+        context._set_mujoco_context_and_buffers()

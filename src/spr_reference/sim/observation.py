@@ -4,15 +4,18 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from spr_reference.sim.camera import ProjectedPoint
 
-__all__ = ["EnvConfig", "Goal", "ObjectPose", "Observation"]
+__all__ = ["MAX_RENDER_SAMPLES", "EnvConfig", "Goal", "ObjectPose", "Observation", "check_render_samples"]
+
+MAX_RENDER_SAMPLES: Final = 16
+"""The largest ``EnvConfig.render_samples`` (GL drivers offer at most 8 or 16 multisamples)."""
 
 
 class EnvConfig(BaseModel):
@@ -25,6 +28,11 @@ class EnvConfig(BaseModel):
         control_freq: control steps per simulated second.
         settle_steps: no-op steps run inside ``reset`` so objects come to rest (LIBERO's initial
             states place objects slightly above their supports; its evaluations wait 10 steps).
+        render_samples: multisamples per pixel of the offscreen frames (MuJoCo's
+            ``vis.quality.offsamples``), or ``None`` (default): the model's own, 4 for every task,
+            the frames the shipped models were trained on. Any other value **changes the pixels**
+            (``0``: no anti-aliasing, about 1.7x cheaper frames on llvmpipe; see
+            ``docs/performance.md``). The GL driver may round it (llvmpipe: any count above 0 is 4).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -34,6 +42,28 @@ class EnvConfig(BaseModel):
     wrist: bool = False
     control_freq: int = Field(20, ge=1, le=500)
     settle_steps: int = Field(10, ge=0, le=100)
+    render_samples: int | None = None
+
+    @field_validator("render_samples", mode="before")
+    @classmethod
+    def _samples_in_range(cls, value: Any) -> int | None:
+        return check_render_samples(value)
+
+
+def check_render_samples(value: Any) -> int | None:
+    """``value`` if it is a valid :attr:`EnvConfig.render_samples`, else a ``ValueError`` naming it.
+
+    Example:
+        >>> check_render_samples(0), check_render_samples(None)
+        (0, None)
+    """
+    if value is None:
+        return None
+    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= MAX_RENDER_SAMPLES:
+        return value
+    raise ValueError(
+        f"render_samples must be None or an integer in [0, {MAX_RENDER_SAMPLES}], actual value: {value!r}"
+    )
 
 
 @dataclass(frozen=True, slots=True)
