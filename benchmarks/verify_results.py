@@ -6,7 +6,8 @@ Run::
     MUJOCO_GL=egl python benchmarks/verify_results.py benchmarks/results/libero_object/held   # every row
 
 Each recorded row of ``<dir>/episodes.jsonl`` names its task, suite, policy, episode (initial
-state), seed, step limit and image size; the row is re-run with the **shipped** checkpoints (a
+state), seed, step limit, image size and offscreen multisamples (``render_samples``; a row without
+it was rendered with the model's own); the row is re-run with the **shipped** checkpoints (a
 row recorded with another checkpoint folder is re-run with the shipped files, and a row whose
 ``checkpoint_sha256`` differs from the shipped file's is reported as such). ``success``, ``steps``,
 ``success_step`` and ``rewinds`` must match. Exit status 1 when any row differs.

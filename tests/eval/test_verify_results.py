@@ -52,3 +52,29 @@ def test_a_row_without_a_named_config_runs_without_one(verify) -> None:
     job = verify.job_from_record(dict(ROW), "/new/logs")
     assert job.monitor_config is None
     assert json.loads(json.dumps(job.seed)) == 123
+
+
+@pytest.mark.parametrize(("recorded", "samples", "job_id"), [
+    ({}, None, ROW["job_id"]),  # a row from before the field: the model's own multisamples
+    ({"render_samples": None}, None, ROW["job_id"]),
+    ({"render_samples": 0, "job_id": ROW["job_id"] + "|samples0"}, 0, ROW["job_id"] + "|samples0"),
+])  # fmt: skip
+def test_a_row_is_rerun_with_its_render_samples(
+    verify, recorded: dict[str, object], samples: int | None, job_id: str
+) -> None:
+    job = verify.job_from_record({**ROW, **recorded}, "/new/logs")
+    assert (job.render_samples, job.job_id) == (samples, job_id)
+
+
+def test_every_recorded_row_rebuilds_its_own_job(verify) -> None:
+    """The shipped results folders load and re-run as the jobs that recorded them."""
+    from spr_reference.eval import load_records
+
+    folders = sorted(p.parent for p in (_SCRIPT.parent / "results").rglob("episodes.jsonl"))
+    assert len(folders) >= 5
+    for folder in folders:
+        rows = load_records(folder)
+        assert rows, folder
+        for row in rows:
+            job = verify.job_from_record(row, "/new/logs")
+            assert (job.job_id, job.render_samples) == (row["job_id"], None), folder

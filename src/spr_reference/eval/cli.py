@@ -85,6 +85,7 @@ def _run(args: argparse.Namespace) -> int:
         preset=args.preset,
         init_states=args.init_states,
         monitor_configs=monitor_configs,
+        render_samples=args.render_samples,
         backend=args.backend,
         workers=args.workers,
         ray_address=args.ray_address,
@@ -135,6 +136,14 @@ def add_eval_parser(commands: Any) -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="step limit (default: the task's x factor)")
     p.add_argument("--steps-factor", type=float, default=1.0, help="multiplies the task's limit (SPR: 2)")
     p.add_argument("--image-size", type=int, default=128, help="policy camera size (default 128)")
+    p.add_argument(
+        "--render-samples",
+        type=int,
+        default=None,
+        metavar="N",
+        help="multisamples of the offscreen frames (default: the model's own, 4); another value "
+        "changes the pixels the policy sees (0: no anti-aliasing, cheaper frames)",
+    )
     p.add_argument("--checkpoints", type=Path, default=None, help="checkpoint folder (default: shipped)")
     p.add_argument(
         "--init-states",

@@ -23,7 +23,7 @@ from typing import Any, Final
 
 __all__ = ["EpisodeJob", "episode_seed", "run_job", "write_episode_log"]
 
-_ENVS: OrderedDict[tuple[str, int, bool], Any] = OrderedDict()
+_ENVS: OrderedDict[tuple[str, int, bool, int | None], Any] = OrderedDict()
 _MAX_ENVS = 3  # simulators kept per worker (a LIBERO scene holds a few hundred MB)
 _POLICIES: dict[str, Any] = {}  # checkpoint policies by file: stateless, shared by every task
 
@@ -47,6 +47,8 @@ class EpisodeJob:
             state drawn by the task's sampler from seed ``FRESH_EVAL_SEED + episode``).
         monitor_config: ``(name, MonitorConfig JSON)`` of the named monitor config the policy name
             asks for (``spr+NAME``, from ``--monitor-config``), or ``None``.
+        render_samples: the offscreen frames' multisamples (``EnvConfig.render_samples``;
+            ``None``: the model's own, as every row recorded before the field existed).
     """
 
     task: str
@@ -61,12 +63,14 @@ class EpisodeJob:
     log_dir: str
     init_states: str = "fixed"
     monitor_config: tuple[str, str] | None = None
+    render_samples: int | None = None
 
     @property
     def job_id(self) -> str:
-        """A stable id, also the log's file name."""
+        """A stable id, also the log's file name (the same as before for the default settings)."""
         fresh = "|fresh" if self.init_states == "fresh" else ""
-        return f"{self.task}|{self.suite}|{self.policy}|{self.episode:04d}{fresh}"
+        samples = "" if self.render_samples is None else f"|samples{self.render_samples}"
+        return f"{self.task}|{self.suite}|{self.policy}|{self.episode:04d}{fresh}{samples}"
 
     @property
     def log_path(self) -> Path:
@@ -79,13 +83,14 @@ def episode_seed(base: int, task: str, suite: str, episode: int) -> int:
     return (zlib.crc32(f"{base}|{task}|{suite}".encode()) + 1_000_003 * episode) % (2**31)
 
 
-def _env(task: str, image_size: int, wrist: bool = False) -> Any:
-    key = (task, image_size, wrist)
+def _env(task: str, image_size: int, wrist: bool = False, render_samples: int | None = None) -> Any:
+    key = (task, image_size, wrist, render_samples)
     if key not in _ENVS:
         from spr_reference.sim import EnvConfig, make_env
 
         # make_env builds every model under a fixed seed, so all workers see the same scene.
-        _ENVS[key] = make_env(task, EnvConfig(image_size=image_size, wrist=wrist))
+        config = EnvConfig(image_size=image_size, wrist=wrist, render_samples=render_samples)
+        _ENVS[key] = make_env(task, config)
         while len(_ENVS) > _MAX_ENVS:
             _, old_env = _ENVS.popitem(last=False)
             old_env.close()
@@ -201,7 +206,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         record["monitored"] = spec.monitor_mode is not None
         # the exact checkpoint bytes, so a recorded row can be re-run and compared against them
         record["checkpoint_sha256"] = file_sha256(spec.model_key) if spec.checkpoint is not None else None
-        env = _env(setup.task, job.image_size, _needs_wrist(spec.model_key))
+        env = _env(setup.task, job.image_size, _needs_wrist(spec.model_key), job.render_samples)
         env.set_perturbations(setup.perturbations)
         if spec.kind == "expert":  # an expert holds its env: built for each episode
             policy = spec.build_policy(env)

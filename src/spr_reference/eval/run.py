@@ -50,6 +50,10 @@ class EvalConfig:
         preset: the monitor preset of monitored policies that name no config.
         monitor_configs: named monitor configs, which policy names use as modifiers
             (``spr+NAME``; see :mod:`spr_reference.eval.policies`).
+        render_samples: multisamples of the offscreen frames (``EnvConfig.render_samples``;
+            ``None``: the model's own). Another value changes the pixels; its jobs have their own
+            ids (``...|samples0``), so a folder resumed with another value reruns every episode
+            and reports only those of the value asked for.
         backend: ``process``, ``serial`` or ``ray``; ``workers``: parallel workers.
         skip_unavailable: record unavailable (policy, task) cells as skipped instead of failing.
         retry_crashed: rerun episodes recorded as crashed.
@@ -69,6 +73,7 @@ class EvalConfig:
     preset: str = "paper"
     init_states: str = "fixed"
     monitor_configs: Mapping[str, MonitorConfig] = field(default_factory=dict)
+    render_samples: int | None = None
     backend: str = "process"
     workers: int = 2
     ray_address: str | None = None
@@ -151,10 +156,12 @@ def plan_jobs(config: EvalConfig) -> list[EpisodeJob]:
 
     Raises:
         PolicyUnavailableError: a policy cannot be built for a task (unless ``skip_unavailable``).
-        ValueError: an unknown suite.
+        ValueError: an unknown suite, a bad episode range or ``render_samples``.
     """
     from spr_reference.sim import get_task
+    from spr_reference.sim.observation import check_render_samples
 
+    check_render_samples(config.render_samples)
     if config.episodes < 1:
         raise ValueError(f"episodes must be >= 1, actual value: {config.episodes}")
     if config.first_episode < 0:
@@ -203,6 +210,7 @@ def plan_jobs(config: EvalConfig) -> list[EpisodeJob]:
                             log_dir=str(Path(config.out) / "logs"),
                             init_states=config.init_states,
                             monitor_config=_named_config(spec.monitor, config.monitor_configs),
+                            render_samples=config.render_samples,
                         )
                     )
     # episode-major order: an interrupted run leaves every cell with the same first episodes
