@@ -16,11 +16,15 @@ suite              harness specs (``spr_reference.conditions.perturbations`` / `
 ``language``       ``Paraphrase()``
 ``noise``          ``ImageNoise(sigma=8)``
 ``blur``           ``ImageBlur(sigma=1)``
-``faults``         one fault per episode, cycling by episode index: ``DropObject`` 3 steps after
-                   the grasp (25 steps), ``KnockObject(0.05)`` at step 10, ``PushArm`` at step 20,
-                   ``BlockArm(30)`` at step 16
-``drop``           ``DropObject`` only (as in ``faults``)
+``faults``         one fault per episode, cycling by episode index: the named faults ``drop``
+                   (``DropObject`` 3 steps after the grasp, 25 steps), ``knock``
+                   (``KnockObject(0.05)`` at step 10), ``push`` (``PushArm`` at step 20),
+                   ``block`` (``BlockArm(30)`` at step 16)
+``drop``           the named fault ``drop`` only (as in ``faults``)
 =================  ============================================================================
+
+The named faults are :mod:`spr_reference.conditions.fault_kinds`' table, which ``spr collect
+--faults`` shares.
 
 LIBERO-PRO suites are tasks of their own: ``libero-pro:<kind>`` (``lan``, ``object``, ``swap``,
 ``task``, ``with_mug``...) replaces a LIBERO task ``<suite>/<i>`` by ``<suite>_<kind>/<i>``; it does
@@ -81,15 +85,9 @@ def _perturb(factory: Callable[[], Any]) -> Callable[[int, int], tuple[Any, tupl
 
 def _faults(kinds: tuple[str, ...]) -> Callable[[int, int], tuple[Any, tuple[Any, ...]]]:
     def make(episode: int, seed: int) -> tuple[Any, tuple[Any, ...]]:
-        from spr_reference.conditions import BlockArm, DropObject, KnockObject, PushArm, Trigger
+        from spr_reference.conditions.fault_kinds import named_fault
 
-        specs = {
-            "drop": lambda: DropObject(trigger=Trigger(on="grasped", delay=3), duration=25),
-            "knock": lambda: KnockObject(trigger=Trigger(at_step=10), distance=0.05),
-            "push": lambda: PushArm(trigger=Trigger(at_step=20)),
-            "block": lambda: BlockArm(trigger=Trigger(at_step=16), duration=30),
-        }
-        return None, (specs[kinds[episode % len(kinds)]](),)
+        return None, (named_fault(kinds[episode % len(kinds)]),)
 
     return make
 
