@@ -4,12 +4,15 @@ Run::
 
     MUJOCO_GL=egl python benchmarks/recipe.py libero_object --demos 30 --out runs/recipe-libero_object
     MUJOCO_GL=egl python benchmarks/recipe.py lift --demos 40 --stop-after train
+    MUJOCO_GL=egl python benchmarks/recipe.py libero_object --faults drop-lifted,drop,knock --fault-every 3
 
 Stages (each skipped when its output is complete, so rerunning the same command resumes):
 
 1. ``collect``: ``spr collect`` per task, fresh initial states from the task's own sampler
    (``--init-states random``: never the benchmark's fixed evaluation states), ``--jobs`` at a time;
-   a task's file appears atomically when its demos are done.
+   a task's file appears atomically when its demos are done. ``--faults KINDS --fault-every K``
+   (passed to ``spr collect``, checked before anything runs) makes every K-th episode a recovery
+   demo; a rerun refuses demo files collected with other fault settings (give another ``--out``).
 2. ``curate``: ``spr curate`` per task (resumes by itself).
 3. ``train``: ``spr train`` on every task's records (resumes from its latest checkpoint).
 4. ``export``: the float16 checkpoint ``<out>/checkpoints/<suite>.safetensors``.
@@ -28,6 +31,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 SUITES = {
     "libero_object": [f"libero_object/{i}" for i in range(10)],
@@ -51,12 +55,51 @@ def _run(cmd: list[str]) -> None:
     subprocess.run(cmd, check=True)
 
 
+def fault_settings(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The ``faults`` entry ``spr collect`` records for ``--faults``/``--fault-every`` (``None``: none).
+
+    Raises:
+        SystemExit: a bad value (the message names the flag and the value).
+    """
+    from spr_reference.collect import fault_schedule
+
+    try:
+        schedule = fault_schedule(args.faults, args.fault_every)
+    except ValueError as err:
+        raise SystemExit(f"recipe: {err}") from None
+    return None if schedule is None else schedule.settings()
+
+
+def _recorded_faults(path: Path) -> Any:
+    """The ``faults`` entry of a demo file's recorded settings (``None`` when it has none)."""
+    import json
+
+    import h5py
+
+    with h5py.File(path, "r") as handle:
+        return json.loads(handle["data"].attrs.get("env_args", "{}")).get("faults")
+
+
 def collect(tasks: list[str], out: Path, args: argparse.Namespace) -> None:
-    """Collect every task's demos, ``args.jobs`` tasks at a time."""
+    """Collect every task's demos, ``args.jobs`` tasks at a time.
+
+    Raises:
+        SystemExit: a collector failed, or a demo file from an earlier run has other fault settings.
+    """
     demos = out / "demos"
     demos.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "LP_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}  # one core per collector
-    pending = [t for t in tasks if not (demos / f"{t.replace('/', '_')}.hdf5").is_file()]
+    wanted = fault_settings(args)
+    pending = []
+    for task in tasks:
+        path = demos / f"{task.replace('/', '_')}.hdf5"
+        if not path.is_file():
+            pending.append(task)
+        elif (found := _recorded_faults(path)) != wanted:
+            raise SystemExit(
+                f"recipe: {path} was collected with faults {found}, not {wanted}; "
+                "use another --out or the same --faults/--fault-every"
+            )
     running: list[subprocess.Popen[bytes]] = []
     while pending or running:
         while pending and len(running) < args.jobs:
@@ -66,6 +109,8 @@ def collect(tasks: list[str], out: Path, args: argparse.Namespace) -> None:
                        "--out", str(demos / f"{task.replace('/', '_')}.hdf5"), "--quiet")  # fmt: skip
             if args.wrist:
                 cmd.append("--wrist")
+            if args.faults is not None:
+                cmd += ["--faults", args.faults, "--fault-every", str(args.fault_every or 1)]
             _log(f"collect {task}")
             running.append(subprocess.Popen(cmd, env=env))
         time.sleep(2)
@@ -99,6 +144,15 @@ def main() -> None:
     parser.add_argument("--no-wrist", dest="wrist", action="store_false", help="no wrist camera")
     parser.add_argument("--seed", type=int, default=0, help="first fresh-state seed (default 0)")
     parser.add_argument("--jobs", type=int, default=2, help="collectors at a time (default 2)")
+    parser.add_argument(
+        "--faults",
+        default=None,
+        metavar="KINDS",
+        help="recovery demos: spr collect --faults (e.g. drop,knock)",
+    )
+    parser.add_argument(
+        "--fault-every", type=int, default=None, metavar="K", help="spr collect --fault-every (default 1)"
+    )
     parser.add_argument("--episodes", type=int, default=50, help="evaluation states per task (default 50)")
     parser.add_argument("--workers", type=int, default=2, help="evaluation workers (default 2)")
     parser.add_argument(
@@ -108,6 +162,7 @@ def main() -> None:
     tasks = SUITES[args.suite]
     out = args.out or Path("runs") / f"recipe-{args.suite}"
     config = args.config or CONFIGS / f"{args.suite}.json"
+    fault_settings(args)  # bad values stop the recipe before anything runs
     collect(tasks, out, args)
     if args.stop_after == "collect":
         return

@@ -4,9 +4,18 @@ Policy images are 128 px by default, so that the output chains into ``spr curate
 ``spr train``::
 
     spr collect --task libero_object/0 --episodes 50 --out demos.hdf5 [--image-size 128] [--depth] [--wrist]
+                [--faults drop-lifted,drop,knock --fault-every 3]
 
 Episodes start from fresh states of the task's placement sampler by default (never the
 benchmark's fixed evaluation states); failed episodes are dropped unless ``--keep-failed``.
+
+Recovery demos (``--faults``): episode number ``n`` (``--start-state`` + the episode's index: its
+seed, or its unwrapped fixed-state index) gets a named fault
+(:mod:`spr_reference.conditions.fault_kinds`) when ``n % K == 0`` (``--fault-every K``, default 1),
+the kinds taken in turn (:class:`~spr_reference.conditions.fault_kinds.FaultSchedule`); the fault's
+random draws (a knock's direction) are seeded by ``n``. The expert re-plans from the world state,
+so a kept demo shows the recovery; it records the fault in its ``fault`` attribute
+(:mod:`spr_reference.demos.format`).
 """
 
 from __future__ import annotations
@@ -14,9 +23,17 @@ from __future__ import annotations
 import argparse
 import logging
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["add_collect_parser"]
+if TYPE_CHECKING:
+    from spr_reference.conditions.fault_kinds import FaultSchedule
+    from spr_reference.conditions.faults import FaultSpec
+    from spr_reference.demos import DemoRecorder
+    from spr_reference.expert import ScriptedExpert
+    from spr_reference.loop import EpisodeResult
+    from spr_reference.sim.env import SimEnv
+
+__all__ = ["add_collect_parser", "fault_schedule"]
 
 _log = logging.getLogger("spr")
 
@@ -32,13 +49,95 @@ def _collect_target_problem(out: Path, overwrite: bool) -> str | None:
     return None
 
 
+def fault_schedule(faults: str | None, every: int | None) -> FaultSchedule | None:
+    """The schedule of ``--faults KINDS --fault-every K`` (``None`` without ``--faults``).
+
+    Raises:
+        ValueError: a message naming the flag and its value (an unknown or empty kind, ``K < 1``,
+            ``--fault-every`` without ``--faults``).
+    """
+    from spr_reference.conditions.fault_kinds import FaultSchedule
+
+    if every is not None and every < 1:
+        raise ValueError(f"--fault-every must be >= 1, actual value: {every}")
+    if faults is None:
+        if every is not None:
+            raise ValueError(f"--fault-every needs --faults (the fault kinds), actual value: {every}")
+        return None
+    try:
+        return FaultSchedule.parse(faults, 1 if every is None else every)
+    except ValueError as err:
+        raise ValueError(f"--faults {faults!r}: {err}") from None
+
+
+def _fault_record(
+    kind: str, spec: FaultSpec, obj: str | None, fired: tuple[tuple[str, int], ...], positions: list[Any]
+) -> dict[str, Any]:
+    """A demo's ``fault`` attribute: the fault's name and spec, its object, the step it fired and
+    the object's position at that step (``positions[k]``: before action ``k``)."""
+    step = fired[0][1] if fired else None
+    position = positions[step] if step is not None and step < len(positions) else None
+    return {
+        "kind": kind,
+        "spec": spec.model_dump(mode="json"),
+        "object": obj,
+        "step": step,
+        "position": None if position is None else [round(float(v), 6) for v in position],
+    }
+
+
+class _ObjectTrack:
+    """A runner hook keeping one object's world position after the reset and after every step."""
+
+    def __init__(self, obj: str | None) -> None:
+        self.obj = obj
+        self.positions: list[Any] = []
+
+    def __call__(self, env: SimEnv, observation: Any, action: Any) -> None:
+        if self.obj is not None:
+            self.positions.append(env.object_pose(self.obj).pos.copy())
+
+
+def _run(
+    env: SimEnv,
+    expert: ScriptedExpert,
+    recorder: DemoRecorder,
+    start: Any,
+    number: int,
+    schedule: FaultSchedule | None,
+    args: argparse.Namespace,
+) -> tuple[EpisodeResult, dict[str, Any] | None]:
+    """Run episode number ``number`` (with its scheduled fault); its result and ``fault`` attribute."""
+    from spr_reference.conditions.fault_kinds import named_fault
+    from spr_reference.loop import run_episode
+
+    kind = None if schedule is None else schedule.kind_for(number)
+    if kind is None:
+        result = run_episode(
+            env, expert, init_state=start, render=False, max_steps=args.max_steps, hooks=[recorder]
+        )
+        return result, None
+    spec = named_fault(kind)
+    track = _ObjectTrack(spec.trigger.obj or (env.goals[0].obj if env.goals else None))
+    result = run_episode(
+        env,
+        expert,
+        init_state=start,
+        render=False,
+        max_steps=args.max_steps,
+        hooks=[recorder, track],
+        faults=(spec,),
+        seed=number,
+    )
+    return result, _fault_record(kind, spec, track.obj, result.faults, track.positions)
+
+
 def _collect(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from progress_monitor.atomic import remove_stale_temps
     from spr_reference.demos import DemoRecorder, DemoWriter
     from spr_reference.expert import ExpertConfig, ScriptedExpert
-    from spr_reference.loop import run_episode
     from spr_reference.sim import EnvConfig, make_env
 
     for flag in ("depth", "wrist"):
@@ -47,6 +146,11 @@ def _collect(args: argparse.Namespace) -> int:
                 "--%s needs --image-size > 0 (the policy image size), actual value: %s", flag, args.image_size
             )
             return 2
+    try:
+        schedule = fault_schedule(args.faults, args.fault_every)
+    except ValueError as err:
+        _log.error("%s", err)
+        return 2
     problem = _collect_target_problem(args.out, args.overwrite)
     if problem is not None:
         _log.error("%s", problem)
@@ -65,15 +169,15 @@ def _collect(args: argparse.Namespace) -> int:
         "max_steps": args.max_steps,
         "recording": {"image_size": args.image_size, "depth": args.depth, "wrist": args.wrist},
     }
+    if schedule is not None:
+        settings["faults"] = schedule.settings()
     with DemoWriter(args.out, task=env.task.name, instruction=env.instruction, env_args=settings) as writer:
         bar = tqdm(range(args.episodes), desc=f"collect {env.task.name}", unit="ep", disable=args.quiet)
         for episode in bar:
             seed = args.start_state + episode if args.init_states == "random" else None
             state = -1 if seed is not None else (args.start_state + episode) % n_states
             start = env.sample_init_state(seed) if seed is not None else state
-            result = run_episode(
-                env, expert, init_state=start, render=False, max_steps=args.max_steps, hooks=[recorder]
-            )
+            result, fault = _run(env, expert, recorder, start, args.start_state + episode, schedule, args)
             states, actions, obs = recorder.arrays()
             if result.success:
                 kept += 1
@@ -85,6 +189,7 @@ def _collect(args: argparse.Namespace) -> int:
                     init_state=state,
                     instruction=env.instruction,
                     init_seed=seed,
+                    fault=fault,
                 )
             else:
                 failed += 1
@@ -98,6 +203,7 @@ def _collect(args: argparse.Namespace) -> int:
                         instruction=env.instruction,
                         group="failed",
                         init_seed=seed,
+                        fault=fault,
                     )
             bar.set_postfix(success=kept, failed=failed)
     env.close()
@@ -151,6 +257,21 @@ def add_collect_parser(commands: Any) -> argparse.ArgumentParser:
         help="first fixed-state index (--init-states fixed) or first fresh-state seed (random)",
     )
     collect.add_argument("--chunk", type=int, default=1, help="expert actions per query (default 1)")
+    collect.add_argument(
+        "--faults",
+        default=None,
+        metavar="KINDS",
+        help="recovery demos: inject these named faults (comma list of drop, drop-lifted, knock, push, "
+        "block), taken in turn by the faulted episodes",
+    )
+    collect.add_argument(
+        "--fault-every",
+        type=int,
+        default=None,
+        metavar="K",
+        help="with --faults: episode number n (--start-state + index) gets a fault when n %% K == 0 "
+        "(default 1: every episode)",
+    )
     collect.add_argument("--quiet", action="store_true", help="no progress bar")
     collect.set_defaults(handler=_collect)
     return collect

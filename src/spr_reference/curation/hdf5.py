@@ -4,7 +4,8 @@ Reading and validation are the harness's own (:func:`spr_reference.demos.recordi
 this module only maps a validated :class:`~spr_reference.demos.recording.Demo` onto an episode:
 grip pixels from ``obs/grip_pixel`` (``-1`` = off-screen becomes NaN), frames from
 ``obs/agentview_image``, metric depth maps from ``obs/agentview_depth`` (as stored, float16) and wrist frames
-from ``obs/eye_in_hand_image`` when recorded, the gripper signal from the gripper command ``actions[:, 6]``,
+from ``obs/eye_in_hand_image`` when recorded, a recovery demo's ``fault`` attribute into the
+episode's ``meta`` (and so every record's), the gripper signal from the gripper command ``actions[:, 6]``,
 the finger gap from ``obs/gripper_qpos`` (``q[0] - q[1]``),
 and the task's goals from the recorded task settings (robosuite tasks by name; LIBERO tasks from the
 goal section of their BDDL file, looked up by task name in the installed benchmark: a file path
@@ -107,6 +108,9 @@ def episode_from_demo(
     pixels = np.asarray(demo.obs["grip_pixel"], dtype=np.float64)
     pixels[(pixels < 0).any(axis=1)] = np.nan
     frames = demo.obs.get(IMAGE_KEY)
+    meta = {"source": source, "task": task_name, "init_state": demo.init_state, "success": demo.success}
+    if getattr(demo, "fault", None) is not None:  # a recovery demo (spr collect --faults)
+        meta["fault"] = demo.fault
     return DemoEpisode(
         demo_id=demo.name,
         instruction=demo.instruction,
@@ -114,7 +118,7 @@ def episode_from_demo(
         frames=frames,
         grip_pixels=pixels,
         task=task,
-        meta={"source": source, "task": task_name, "init_state": demo.init_state, "success": demo.success},
+        meta=meta,
         depth=demo.obs.get(DEPTH_KEY),
         wrist_frames=demo.obs.get(WRIST_KEY),
         gripper_width=demo.obs["gripper_qpos"][:, 0] - demo.obs["gripper_qpos"][:, 1],

@@ -6,7 +6,7 @@ Layout (``FORMAT = "spr-demos"``, ``FORMAT_VERSION = 1``)::
 
     /data                      attrs: format, format_version, total, task, instruction,
                                       env_args (JSON: task and env settings), image_orientation
-    /data/demo_<i>             attrs: num_samples, success, init_state, instruction[, init_seed]
+    /data/demo_<i>             attrs: num_samples, success, init_state, instruction[, init_seed][, fault]
         states      (N, S)  float64   flattened MuJoCo state before each action
         actions     (N, 7)  float64   executed actions
         dones       (N,)    uint8     1 at the last step of a successful demo
@@ -22,6 +22,13 @@ Layout (``FORMAT = "spr-demos"``, ``FORMAT_VERSION = 1``)::
         obs/eye_in_hand_image (N, H, W, 3) uint8  wrist camera ``robot0_eye_in_hand``, same size
                                                   and orientation as the policy image (``--wrist``)
     /failed/demo_<i>           the same, for kept failures (``keep_failed``)
+
+The ``fault`` attribute marks a recovery demo (``spr collect --faults``): JSON
+``{"kind": <name in spr_reference.conditions.fault_kinds>, "spec": <the FaultSpec as JSON>,
+"object": <object it concerns or null>, "step": <control step it fired, i.e. the first frame
+whose action it altered or after which it moved the object; null if it never fired>,
+"position": <the object's world position in metres at that frame (states[step]), or null>}``.
+Demos without it carry no fault; :attr:`Demo.fault` reads it (``None`` when absent).
 
 The depth and wrist datasets are optional: files without them (every file written before they
 existed) read as before, and the reader checks them when present (shape, dtype, finite positive
@@ -111,6 +118,7 @@ class Demo:
     init_state: int
     instruction: str
     init_seed: int | None = None  # a fresh initial state's seed (then init_state is -1)
+    fault: dict[str, Any] | None = None  # the injected fault (``spr collect --faults``), if any
 
     @property
     def num_samples(self) -> int:
@@ -155,6 +163,7 @@ def _read_demo(reader: HDF5Reader, where: str, group: Any) -> Demo:
     init_state = reader.attr(attrs, "init_state", int, where)
     instruction = reader.attr(attrs, "instruction", str, where)
     init_seed = reader.attr(attrs, "init_seed", int, where, default=None)
+    fault = _read_fault(reader, attrs, where)
     actions = _finite(
         reader, reader.array(group, "actions", (n, 7), "f", f"{where}/actions"), f"{where}/actions"
     )
@@ -195,7 +204,25 @@ def _read_demo(reader: HDF5Reader, where: str, group: Any) -> Demo:
         init_state=init_state,
         instruction=instruction,
         init_seed=init_seed,
+        fault=fault,
     )
+
+
+def _read_fault(reader: HDF5Reader, attrs: Any, where: str) -> dict[str, Any] | None:
+    """The demo's ``fault`` attribute (a JSON object with a string ``kind``), or ``None``."""
+    text = reader.attr(attrs, "fault", str, where, default=None)
+    if text is None:
+        return None
+    try:
+        fault = json.loads(text)
+    except (ValueError, RecursionError) as err:
+        reader.fail(where, f"attribute 'fault' is not valid JSON ({err})")
+    reader.check(
+        isinstance(fault, dict) and isinstance(fault.get("kind"), str),
+        "attribute 'fault' must be a JSON object with a string \"kind\"",
+        where,
+    )
+    return fault  # type: ignore[no-any-return]
 
 
 def _read_optional_frames(

@@ -194,16 +194,22 @@ class DemoWriter:
         instruction: str,
         group: str = "data",
         init_seed: int | None = None,
+        fault: dict[str, Any] | None = None,
     ) -> str:
         """Append one demo to ``group`` (``"data"`` or ``"failed"``); returns its HDF5 path.
 
         ``init_state`` is the fixed initial state's index, or -1 for a fresh state drawn with
-        :meth:`~spr_reference.sim.env.SimEnv.sample_init_state` from ``init_seed``.
+        :meth:`~spr_reference.sim.env.SimEnv.sample_init_state` from ``init_seed``. ``fault``
+        (JSON-ready, with a ``kind``; layout in :mod:`spr_reference.demos.format`) describes the
+        fault injected in the episode; without one the demo has no ``fault`` attribute.
         """
         if self._file is None:
             raise RuntimeError("DemoWriter.add() called outside its 'with' block")
         if group not in self._counts:
             raise ValueError(f"group must be 'data' or 'failed', actual value: {group!r}")
+        if fault is not None and not isinstance(fault.get("kind"), str):
+            raise ValueError(f"fault must have a string 'kind', actual value: {fault!r:.80}")
+        fault_text = None if fault is None else json.dumps(fault, sort_keys=True)
         parent = self._file.require_group(group)
         name = f"demo_{self._counts[group]}"
         self._counts[group] += 1
@@ -219,6 +225,8 @@ class DemoWriter:
         )
         if init_seed is not None:
             demo.attrs["init_seed"] = int(init_seed)
+        if fault is not None:
+            demo.attrs["fault"] = fault_text
         demo.create_dataset("states", data=np.asarray(states, dtype=np.float64), compression="gzip")
         demo.create_dataset("actions", data=np.asarray(actions, dtype=np.float64))
         dones = np.zeros(n, dtype=np.uint8)
