@@ -27,6 +27,12 @@ SPECS = [
 ]
 
 
+def _query(spec: AnswerSpec, seed: int, pixel: int) -> tuple[Grammar, SPRNet, torch.Tensor, torch.Tensor]:
+    """The grammar, a random network (:func:`_net`), a plain image and an instruction."""
+    image = torch.full((1, 32, 32, 3), pixel, dtype=torch.uint8)
+    return Grammar(TOK, spec), _net(spec, seed), image, torch.tensor([TOK.text_ids("pick up the bowl")])
+
+
 def _net(spec: AnswerSpec, seed: int) -> SPRNet:
     with torch.random.fork_rng():
         torch.manual_seed(seed)
@@ -103,10 +109,7 @@ def test_decode_answer_reads_the_count_probability_without_changing_the_answer(
     spec_index: int, seed: int, pixel: int
 ) -> None:
     spec = SPECS[spec_index]
-    grammar = Grammar(TOK, spec)
-    net = _net(spec, seed)
-    image = torch.full((1, 32, 32, 3), pixel, dtype=torch.uint8)
-    instr = torch.tensor([TOK.text_ids("pick up the bowl")])
+    grammar, net, image, instr = _query(spec, seed, pixel)
     ids, probability = decode_answer(net, grammar, image, instr)
     assert ids == greedy_decode(net, grammar, image, instr)
     if not spec.count:

@@ -93,18 +93,26 @@ def test_random_networks_decode_the_same_answers(spec_index: int, seed: int, pix
     assert decode_answer(net, grammar, image, instr, follow=fast.ids) == fast
 
 
-@settings(max_examples=10, deadline=None)
-@given(seed=st.integers(0, 2**16), pixel=st.integers(0, 255), wrist=st.booleans())
-def test_small_logits_and_a_wrist_camera_decode_the_same(seed: int, pixel: int, wrist: bool) -> None:
-    # Unscaled random weights give small logits with close runners-up: rounding would show here.
+def small_logits_query(
+    seed: int, pixel: int, wrist: bool
+) -> tuple[SPRNet, Grammar, torch.Tensor, torch.Tensor | None, torch.Tensor]:
+    """A network, grammar, image, wrist image (or ``None``) and instruction of a close-call query.
+
+    Unscaled random weights give small logits with close runners-up: rounding would show there.
+    """
     config = TINY.model_copy(update={"answer": AnswerSpec(chunk=3), "wrist": wrist, "wrist_grid": 2})
     with torch.random.fork_rng():
         torch.manual_seed(seed)
         net = SPRNet(config, TOK.vocab_size).eval()
-    grammar = Grammar(TOK, net.config.answer)
     image = torch.full((1, 32, 32, 3), pixel, dtype=torch.uint8)
     hand = torch.full((1, 32, 32, 3), 255 - pixel, dtype=torch.uint8) if wrist else None
-    instr = torch.tensor([TOK.text_ids("pick up the bowl")])
+    return net, Grammar(TOK, net.config.answer), image, hand, torch.tensor([TOK.text_ids("pick up the bowl")])
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**16), pixel=st.integers(0, 255), wrist=st.booleans())
+def test_small_logits_and_a_wrist_camera_decode_the_same(seed: int, pixel: int, wrist: bool) -> None:
+    net, grammar, image, hand, instr = small_logits_query(seed, pixel, wrist)
     fast = decode_answer(net, grammar, image, instr, hand)
     assert fast == reference_decode_answer(net, grammar, image, instr, hand)
 
