@@ -12,6 +12,8 @@ fast decoder (:func:`~spr_reference.model.decoding.decode_answer`, one network c
 and by :func:`~spr_reference.model.drafting.draft_decode` with the previous answer of the same
 episode as the draft (none at an episode's first query), for each ``--max-draft``, exact and
 ``exact=False`` (one product per weight for the whole block), alternately on the same query.
+``--oracle 4,64`` adds the same with the query's own answer as the draft, action bins included
+(every guess right: the most a draft could give).
 
 Reported per decoder: network calls, guessed and kept draft tokens per answer, median CPU and wall
 ms per answer and the ratio of median CPU times to the fast decoder's, and how many answers differ
@@ -35,8 +37,8 @@ import torch
 
 from spr_reference.model.checkpoint import load_checkpoint
 from spr_reference.model.decoding import decode_answer
-from spr_reference.model.drafting import DraftStats, draft_decode
-from spr_reference.model.grammar import Grammar
+from spr_reference.model.drafting import DraftStats, draft_decode, draft_guesses
+from spr_reference.model.grammar import ACT, Grammar
 from spr_reference.model.policy import SPRPolicy, pretrained_path
 
 
@@ -115,16 +117,53 @@ def kernel_rows(net: torch.nn.Module) -> dict[str, float]:
     return out
 
 
+def hit_rates(grammar: Grammar, answers: list[list[int]], episodes: list[int]) -> dict[str, str]:
+    """How often a guess is the answer's token, per kind of choice, over consecutive queries.
+
+    ``previous answer``: the previous query's token at the same grammar position (slot and
+    occurrence); for action bins also ``row before`` (the first row: the previous answer's last).
+    """
+    from spr_reference.model.drafting import _advance
+
+    names = {2: "count", 3: "description word", 4: "goal x", 5: "goal y", 6: "first word or end",
+             11: "trajectory y", 12: "trajectory x or end"}  # fmt: skip
+    hits: dict[str, list[int]] = {}
+    for i in range(1, len(answers)):
+        if episodes[i] != episodes[i - 1]:
+            continue
+        guesses = draft_guesses(grammar, answers[i - 1])
+        last = {slot: token for (slot, _), token in sorted(guesses.items())}
+        state, seen = grammar.start(), dict[int, tuple[int, ...]]()
+        for token in answers[i][1:]:
+            if state.forced() is None:
+                slot, taken = state.slot(), seen.get(state.slot(), ())
+                kind = (
+                    f"action dim {state.col}" if state.kind == ACT else names.get(state.kind, str(state.kind))
+                )
+                tally = hits.setdefault(kind, [0, 0, 0])
+                tally[0] += 1
+                tally[1] += guesses.get((slot, len(taken))) == token
+                tally[2] += state.kind == ACT and (taken[-1] if taken else last.get(slot)) == token
+            _advance(state, seen, token)
+    return {
+        kind: f"{n} choices, previous answer {a / n:.0%}"
+        + (f", row before {b / n:.0%}" if "action" in kind else "")
+        for kind, (n, a, b) in sorted(hits.items())
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=Path, default=None, help="queries file (played when missing)")
     parser.add_argument("--tasks", default="0,3", help="LIBERO-Object task indices to play")
     parser.add_argument("--steps", type=int, default=160, help="control steps per episode")
     parser.add_argument("--max-draft", default="1,2,4", help="guesses per call to try")
+    parser.add_argument("--oracle", default="", help="also these max_draft with the answer itself as draft")
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     parser.add_argument("--kernels", action="store_true", help="only compare kernels' rows, n against 1")
+    parser.add_argument("--hits", action="store_true", help="only the guesses' hit rates on the queries")
     args = parser.parse_args()
     if args.kernels:
         torch.set_num_threads(args.threads)
@@ -149,12 +188,22 @@ def main() -> None:
         queries.append((torch.from_numpy(data["image"][i])[None], torch.from_numpy(data["wrist"][i])[None],
                         torch.tensor([ckpt.tokenizer.text_ids(str(data["instruction"][i]))]), previous,
                         [int(t) for t in data["ids"][i] if t >= 0]))  # fmt: skip
-    modes = [(f"draft, max_draft {m}", m, True) for m in map(int, args.max_draft.split(","))]
-    modes.append((f"draft inexact, max_draft {modes[0][1]}", modes[0][1], False))
-    cpu: dict[str, list[float]] = {"fast": [], **{name: [] for name, _, _ in modes}}
+    if args.hits:
+        answers = [[int(t) for t in row if t >= 0] for row in data["ids"]]
+        for kind, rate in hit_rates(grammar, answers, data["episode"].tolist()).items():
+            print(f"| {kind} | {rate} |")
+        return
+    modes = [(f"draft, max_draft {m}", m, True, False) for m in map(int, args.max_draft.split(","))]
+    modes.append((f"draft inexact, max_draft {modes[0][1]}", modes[0][1], False, False))
+    for m in map(int, args.oracle.split(",") if args.oracle else []):
+        modes += [
+            (f"oracle draft, max_draft {m}", m, True, True),
+            (f"oracle inexact, max_draft {m}", m, False, True),
+        ]
+    cpu: dict[str, list[float]] = {"fast": [], **{name: [] for name, *_ in modes}}
     wall: dict[str, list[float]] = {name: [] for name in cpu}
-    totals = {name: DraftStats() for name, _, _ in modes}
-    differ: dict[str, list[dict[str, Any]]] = {name: [] for name, _, _ in modes}
+    totals = {name: DraftStats() for name, *_ in modes}
+    differ: dict[str, list[dict[str, Any]]] = {name: [] for name, *_ in modes}
     recorded_equal = 0
     for repeat in range(args.repeats):
         for index, (image, wrist, instr, previous, recorded) in enumerate(queries):
@@ -163,10 +212,11 @@ def main() -> None:
             cpu["fast"].append(time.process_time() - c0)
             wall["fast"].append(time.perf_counter() - w0)
             recorded_equal += repeat == 0 and fast.ids == recorded
-            for name, max_draft, exact in modes:
+            for name, max_draft, exact, oracle in modes:
                 c0, w0 = time.process_time(), time.perf_counter()
-                got, stats = draft_decode(net, grammar, image, instr, wrist, draft=previous,
-                                          max_draft=max_draft, exact=exact)  # fmt: skip
+                draft = recorded if oracle else previous
+                got, stats = draft_decode(net, grammar, image, instr, wrist, draft=draft, max_draft=max_draft,
+                                          exact=exact, actions_from_draft=oracle)  # fmt: skip
                 cpu[name].append(time.process_time() - c0)
                 wall[name].append(time.perf_counter() - w0)
                 if repeat == 0:
@@ -191,7 +241,7 @@ def main() -> None:
     rows = [{"decoder": "fast (one call per choice)", "calls": choices, "drafted": 0.0, "accepted": 0.0,
              "cpu_ms": 1e3 * fast_cpu, "wall_ms": 1e3 * statistics.median(wall["fast"]),
              "cpu_ratio": 1.0, "answers_differing": 0, "ids_differing": 0}]  # fmt: skip
-    for name, _, _ in modes:
+    for name, *_ in modes:
         total = totals[name]
         rows.append({"decoder": name, "calls": total.calls / n, "drafted": total.drafted / n,
                      "accepted": total.accepted / n, "cpu_ms": 1e3 * statistics.median(cpu[name]),

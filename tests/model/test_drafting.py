@@ -17,11 +17,17 @@ from hypothesis import strategies as st
 
 from spr_reference.model.checkpoint import load_checkpoint
 from spr_reference.model.decoding import _Blocks, decode_answer
-from spr_reference.model.drafting import DraftStats, accepted_prefix, draft_decode, draft_guesses
-from spr_reference.model.grammar import Grammar
+from spr_reference.model.drafting import (
+    DraftStats,
+    _advance,
+    _Guesser,
+    draft_decode,
+    draft_guesses,
+)
+from spr_reference.model.grammar import ACT, AnswerSpec, Grammar
 from spr_reference.model.network import SPRNet, resize_uint8
 from spr_reference.model.policy import pretrained_path
-from spr_reference.model.vocab import BOS, EOS
+from spr_reference.model.vocab import ACT_BASE, BOS, END, EOS, ROW
 
 from ._helpers import TINY
 from .test_decoding import SPECS, TOK, _net, _query
@@ -70,9 +76,16 @@ def test_shipped_checkpoints_give_the_same_answers_whatever_the_draft(task: str,
                 assert stats.choices == _choices(grammar, expected.ids)
                 assert stats.choices <= stats.calls + stats.accepted <= stats.choices + 1
                 if name in ("right", "longer than the answer", "after <eos>", "without <bos>"):
-                    assert stats.accepted == stats.drafted > 0, name
-                if name == "empty":
-                    assert stats == DraftStats(calls=stats.choices, choices=stats.choices)
+                    assert stats.calls < stats.choices, name  # action bins are guessed from the row before
+                    own = draft_decode(net, grammar, pixels, instr, wrist, draft=draft, max_draft=max_draft,
+                                       actions_from_draft=True)  # fmt: skip
+                    assert own[0] == expected
+                    assert own[1].accepted == own[1].drafted > 0  # every guess right
+                if name == "empty":  # only action bins are guessed (from the row before)
+                    bare = draft_decode(
+                        net, grammar, pixels, instr, wrist, draft=draft, actions_from_draft=True
+                    )
+                    assert bare == (expected, DraftStats(calls=stats.choices, choices=stats.choices))
 
 
 @settings(max_examples=30, deadline=None)
@@ -112,30 +125,6 @@ def test_small_logits_and_a_wrist_camera_give_the_same_answers(seed: int, pixel:
     other = decode_answer(net, grammar, 255 - image, instr, hand)
     for draft in (expected.ids, other.ids):
         assert draft_decode(net, grammar, image, instr, hand, draft=draft, max_draft=4)[0] == expected
-
-
-@pytest.mark.parametrize(
-    ("guesses", "choices", "kept"),
-    [
-        ([], [], 0),
-        ([], [7], 0),  # no guess: the call's one choice
-        ([1, 2, 3], [1, 2, 3, 4], 3),  # all right, and the choice after the last guess
-        ([1, 2, 3], [1, 2, 3], 3),  # all right, the last one ends the answer
-        ([1, 2, 3], [9, 2, 3, 4], 0),  # all wrong from the first
-        ([1, 2, 3], [1, 9, 3, 4], 1),  # diverging at position 1: what follows is not looked at
-        ([1, 2, 3], [1, 2, 9, 4], 2),
-        ([1, 2, 3], [1], 1),  # fewer choices than guesses (the answer ended)
-    ],
-)
-def test_the_kept_prefix(guesses: list[int], choices: list[int], kept: int) -> None:
-    assert accepted_prefix(guesses, choices) == kept
-
-
-@given(st.lists(st.integers(0, 3), max_size=8), st.lists(st.integers(0, 3), max_size=9))
-def test_the_kept_prefix_is_the_longest_common_prefix(guesses: list[int], choices: list[int]) -> None:
-    kept = accepted_prefix(guesses, choices)
-    assert guesses[:kept] == choices[:kept]
-    assert kept == min(len(guesses), len(choices)) or guesses[kept] != choices[kept]
 
 
 def test_guesses_are_keyed_by_grammar_position_and_stop_where_the_grammar_does() -> None:
@@ -186,3 +175,33 @@ def test_the_inexact_block_still_writes_well_formed_answers() -> None:
     got, stats = draft_decode(net, grammar, image, instr, draft=answer.ids, max_draft=8, exact=False)
     grammar.walk(got.ids)  # raises unless the answer follows the spec
     assert stats.choices == _choices(grammar, got.ids)
+
+
+def test_action_bins_are_guessed_from_the_row_before_and_bad_slots_are_dropped() -> None:
+    spec = AnswerSpec(count=False, subtasks="none", trajectory=False, chunk=3, action_dims=2)
+    grammar = Grammar(TOK, spec)
+    act = ACT_BASE
+    rows = [t for row in ((1, 2), (3, 4), (5, 6)) for t in (ROW, act + row[0], act + row[1])]
+    draft = [BOS, TOK.field_id("actions"), *rows, END, EOS]
+    guess = _Guesser(draft_guesses(grammar, draft))
+    state, seen = grammar.start(), {}
+    table = []  # (kind, guess) at each choice while the draft's own tokens are fed
+    for token in draft[1:]:
+        if state.forced() is None:
+            table.append((state.kind, guess(state, seen)))
+        _advance(state, seen, token)
+    assert table == [
+        (ACT, act + 5),
+        (ACT, act + 6),
+        (ACT, act + 1),
+        (ACT, act + 2),
+        (ACT, act + 3),
+        (ACT, act + 4),
+    ]
+    first = grammar.start()
+    _advance(first, {}, TOK.field_id("actions"))
+    _advance(first, {}, ROW)
+    guess.verified(first.slot(), False)
+    assert guess(first, {}) is None  # dimension 0 was guessed wrong more often than right
+    guess.verified(first.slot(), True)
+    assert guess(first, {}) == act + 5
