@@ -94,15 +94,21 @@ def _run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     if args.dry_run:
+        from spr_reference.eval.resume import resumable_records
         from spr_reference.eval.run import plan_jobs
 
         try:
             jobs = plan_jobs(config)
+            recorded = resumable_records(
+                jobs, config.out, retry_crashed=config.retry_crashed, report_only=args.report_only
+            )  # a folder holding another run's rows is refused here as it would be by the run
         except (PolicyUnavailableError, ValueError) as err:
             _log.error("%s", err)
             return 2
         cells = sorted({(j.task, j.suite, j.policy) for j in jobs})
         print(f"{len(jobs)} episodes in {len(cells)} cells")
+        if recorded:
+            print(f"{len(recorded)} already recorded in {config.out}")
         for line in config.skipped:
             print(f"skipped: {line}")
         return 0
@@ -172,7 +178,11 @@ def add_eval_parser(commands: Any) -> argparse.ArgumentParser:
     p.add_argument("--skip-unavailable", action="store_true", help="skip cells whose checkpoint is missing")
     p.add_argument("--retry-crashed", action="store_true", help="rerun episodes recorded as crashed")
     p.add_argument("--report-only", action="store_true", help="write the report from recorded episodes")
-    p.add_argument("--dry-run", action="store_true", help="only print the planned episodes and skips")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="only print the planned episodes, skips and episodes already recorded (checked)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_run)
     return p

@@ -183,7 +183,16 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
     """Run one episode; never raises for an episode failure (returns a ``crashed`` record instead)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     fields = {k: v for k, v in asdict(job).items() if k != "monitor_config"}
-    record: dict[str, Any] = {"job_id": job.job_id, **fields, "status": "crashed", "error": None}
+    named_config = None  # recorded even for a crash, so a resume can compare it (None: no named config)
+    if job.monitor_config is not None:
+        named_config = {"name": job.monitor_config[0], **json.loads(job.monitor_config[1])}
+    record: dict[str, Any] = {
+        "job_id": job.job_id,
+        **fields,
+        "monitor_config": named_config,
+        "status": "crashed",
+        "error": None,
+    }
     start = time.perf_counter()
     try:
         from progress_monitor import MonitorConfig
@@ -196,7 +205,6 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         if job.monitor_config is not None:
             config_name, config_json = job.monitor_config
             named[config_name] = MonitorConfig.model_validate_json(config_json)
-            record["monitor_config"] = {"name": config_name, **json.loads(config_json)}
         # a task a suite renamed (libero_object_lan/3) is played by its original's checkpoint
         spec = resolve_policy(
             job.policy, setup.model_task, checkpoints=job.checkpoints, monitor_configs=named

@@ -1,7 +1,9 @@
 """``evaluate``: plan every (task, suite, policy, episode) job, run what is missing, write the report.
 
 Results go to ``<out>/episodes.jsonl``, one line per finished episode, appended and flushed as
-each finishes; a rerun with the same ``out`` skips every job already recorded there (resume).
+each finishes; a rerun with the same ``out`` skips every job already recorded there (resume),
+after checking that each such row is the episode planned (same step limit, seed, image size,
+preset, named config and checkpoint bytes; :mod:`spr_reference.eval.resume`).
 Crashed episodes are recorded too (``status="crashed"`` with the error); ``retry_crashed=True``
 runs them again (the newest record of a job wins).
 """
@@ -20,6 +22,7 @@ from progress_monitor.atomic import remove_stale_temps
 from spr_reference.eval.backends import run_jobs
 from spr_reference.eval.episode import EpisodeJob, episode_seed
 from spr_reference.eval.policies import PolicyUnavailableError, resolve_policy
+from spr_reference.eval.resume import resumable_records
 from spr_reference.eval.suites import SuiteNotApplicable, expand_tasks, suite_setup, validate_suite
 
 __all__ = ["EvalConfig", "evaluate", "load_records", "plan_jobs", "record_problem"]
@@ -232,6 +235,10 @@ def evaluate(config: EvalConfig, *, command: str | None = None, report_only: boo
         config: what to run.
         command: the command line, written into the report.
         report_only: run nothing; write the report from the episodes already recorded in ``out``.
+
+    Raises:
+        ResumeMismatchError: a row of ``out`` that a planned job would skip (or, with
+            ``report_only``, report) was recorded with other settings (a ``ValueError``).
     """
     from tqdm import tqdm
 
@@ -239,14 +246,15 @@ def evaluate(config: EvalConfig, *, command: str | None = None, report_only: boo
 
     out = Path(config.out)
     jobs = plan_jobs(config)  # bad tasks, suites or policies stop here, before the folder exists
+    # rows recorded with another step limit, seed, config... stop here, before anything runs
+    recorded = resumable_records(jobs, out, retry_crashed=config.retry_crashed, report_only=report_only)
     out.mkdir(parents=True, exist_ok=True)
-    wanted = {j.job_id for j in jobs}
     if report_only:
-        records = [r for r in load_records(out) if r["job_id"] in wanted]
-        return write_report(records, out, command=command, not_run=config.skipped)
+        return write_report(recorded, out, command=command, not_run=config.skipped)
+    wanted = {j.job_id for j in jobs}
     for stale in (*remove_stale_temps(out), *remove_stale_temps(out / "logs")):
         _log.info("removed %s (left by an interrupted run)", stale)
-    done = {r["job_id"] for r in load_records(out) if r.get("status") == "ok" or not config.retry_crashed}
+    done = {r["job_id"] for r in recorded}
     todo = [j for j in jobs if j.job_id not in done]
     _log.info(
         "%d jobs planned, %d already recorded in %s, %d to run",
