@@ -19,6 +19,7 @@ _HOME = {
     "EvalConfig": "run",
     "PolicySpec": "policies",
     "PolicyUnavailableError": "policies",
+    "ResumeMismatchError": "resume",
     "SUITES": "suites",
     "evaluate": "run",
     "load_records": "run",

@@ -95,12 +95,16 @@ def _run(args: argparse.Namespace) -> int:
     )
     if args.dry_run:
         from spr_reference.eval.resume import resumable_records
-        from spr_reference.eval.run import plan_jobs
+        from spr_reference.eval.run import load_records, plan_jobs
 
         try:
             jobs = plan_jobs(config)
             recorded = resumable_records(
-                jobs, config.out, retry_crashed=config.retry_crashed, report_only=args.report_only
+                jobs,
+                load_records(config.out),
+                config.out,
+                retry_crashed=config.retry_crashed,
+                report_only=args.report_only,
             )  # a folder holding another run's rows is refused here as it would be by the run
         except (PolicyUnavailableError, ValueError) as err:
             _log.error("%s", err)

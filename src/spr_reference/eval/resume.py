@@ -14,7 +14,7 @@ when both the row and the planned file know them), never by its folder's path.
 
 Example:
     >>> from pathlib import Path
-    >>> resumable_records([], Path("no-such-folder"))
+    >>> resumable_records([], [], Path("results"))
     []
 """
 
@@ -180,30 +180,30 @@ def row_mismatch(record: Mapping[str, Any], planned: Mapping[str, Any]) -> tuple
 
 def resumable_records(
     jobs: Sequence[EpisodeJob],
+    records: Sequence[dict[str, Any]],
     out: str | Path,
     *,
     retry_crashed: bool = False,
     report_only: bool = False,
 ) -> list[dict[str, Any]]:
-    """The rows of ``<out>/episodes.jsonl`` the run counts as its own, checked against its jobs.
+    """The recorded rows the run counts as its own, checked against its jobs.
 
     Args:
         jobs: the planned jobs (:func:`~spr_reference.eval.run.plan_jobs`).
-        out: the results folder.
+        records: the folder's rows (:func:`~spr_reference.eval.run.load_records`).
+        out: the results folder (named in the error).
         retry_crashed: crashed rows will run again (they are neither skipped nor checked).
         report_only: every row of a planned job is reported, crashed ones included.
 
     Returns:
         The newest row of each planned job that the run skips (or, with ``report_only``, reports),
-        in the order of :func:`~spr_reference.eval.run.load_records`.
+        in the order of ``records``.
 
     Raises:
         ResumeMismatchError: a row differs from its planned job on a field of :data:`COMPARED`.
     """
-    from spr_reference.eval.run import load_records
-
     out = Path(out)
-    by_id = {r["job_id"]: r for r in load_records(out)}
+    by_id = {r["job_id"]: r for r in records}
     kept = set()
     specs: dict[tuple[str, str, str, str | None, tuple[str, str] | None], Any] = {}
     first: tuple[str, str, Any, Any] | None = None

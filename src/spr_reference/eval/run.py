@@ -247,7 +247,9 @@ def evaluate(config: EvalConfig, *, command: str | None = None, report_only: boo
     out = Path(config.out)
     jobs = plan_jobs(config)  # bad tasks, suites or policies stop here, before the folder exists
     # rows recorded with another step limit, seed, config... stop here, before anything runs
-    recorded = resumable_records(jobs, out, retry_crashed=config.retry_crashed, report_only=report_only)
+    recorded = resumable_records(
+        jobs, load_records(out), out, retry_crashed=config.retry_crashed, report_only=report_only
+    )
     out.mkdir(parents=True, exist_ok=True)
     if report_only:
         return write_report(recorded, out, command=command, not_run=config.skipped)
