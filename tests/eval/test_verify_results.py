@@ -77,4 +77,4 @@ def test_every_recorded_row_rebuilds_its_own_job(verify) -> None:
         assert rows, folder
         for row in rows:
             job = verify.job_from_record(row, "/new/logs")
-            assert (job.job_id, job.render_samples) == (row["job_id"], None), folder
+            assert (job.job_id, job.render_samples) == (row["job_id"], row.get("render_samples")), folder
