@@ -16,15 +16,10 @@ weights fetched once per answer, with the same kernels on tensors of the same sh
 :mod:`spr_reference.model.decoding_reference`); it takes the grammar's precomputed
 :class:`~spr_reference.model.grammar.TokenSet` at each position and the argmax over the
 allowed id range of the logits, without masking the whole vocabulary.
-
-:meth:`_Blocks.group_logits` runs several such calls' worth of tokens in one pass with the same
-bits (each matrix product and attention per group), for the draft-and-verify decoder of
-:mod:`spr_reference.model.drafting`.
 """
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -108,13 +103,8 @@ class _Blocks:
             raise ValueError(f"the answer is longer than the cache ({self.cache.max_len} positions)")
         return x, first, first + n
 
-    def logits(
-        self, ids: list[int], slots: list[int], start: int, *, rows: list[int] | None = None
-    ) -> torch.Tensor:
-        """The logits ``(V,)`` after answer tokens ``ids`` (with ``slots``) at positions ``start..``.
-
-        With ``rows``, the logits ``(len(rows), V)`` after each of those tokens (indices in ``ids``).
-        """
+    def logits(self, ids: list[int], slots: list[int], start: int) -> torch.Tensor:
+        """The logits ``(V,)`` after answer tokens ``ids`` (with ``slots``) at positions ``start..``."""
         n = len(ids)
         x, first, stop = self._inputs(ids, slots, start)
         cache = self.cache
@@ -134,65 +124,7 @@ class _Blocks:
             x = x + F.dropout(a, p, True) if p > 0 else x.add_(a)
         cache.length = stop
         w, b, eps = self.head
-        if rows is None:
-            return torch.mm(layer_norm(x.narrow(0, n - 1, 1), shape, w, b, eps), self.head_weight).view(-1)
-        return torch.mm(layer_norm(x.index_select(0, torch.tensor(rows)), shape, w, b, eps), self.head_weight)
-
-    def group_logits(
-        self, ids: list[int], slots: list[int], start: int, sizes: list[int], *, exact: bool = True
-    ) -> torch.Tensor:
-        """The logits ``(len(sizes), V)`` after each group of answer tokens, in one pass.
-
-        ``ids`` are consecutive groups of ``sizes`` tokens from answer position ``start``; row
-        ``i`` holds the logits :meth:`logits` gives when the groups are fed one call each and
-        group ``i`` last, bit for bit: a matrix product's rows change in their last bits with its
-        number of rows, and the attention's with its numbers of queries and keys, so every
-        product and attention runs per group, on that group's rows and keys, as in one call per
-        group; the row-wise kernels (embedding sums, layer norm, GELU, residual adds) run on the
-        whole block. With ``exact=False``, the block is one call of :meth:`logits` (one product of
-        all rows per weight, one causal attention): fewer kernel calls, other last bits.
-        """
-        n = len(ids)
-        if n == 1:
-            return self.logits(ids, slots, start).view(1, -1)
-        ends = list(itertools.accumulate(sizes))
-        if ends[-1] != n or min(sizes) < 1:
-            raise ValueError(f"group sizes {sizes} do not split the {n} tokens given")
-        if not exact:
-            return self.logits(ids, slots, start, rows=[end - 1 for end in ends])
-        x, first, stop = self._inputs(ids, slots, start)
-        cache = self.cache
-        groups = [
-            (end - size, size, first + end) for size, end in zip(sizes, ends, strict=True)
-        ]  # row, rows, keys
-        masks = [torch.arange(keys)[None, :] <= torch.arange(keys - size, keys)[:, None] if size > 1 else None
-                 for _, size, keys in groups]  # fmt: skip
-        addmm, layer_norm, attention = torch.addmm, torch.layer_norm, F.scaled_dot_product_attention
-
-        def linear(h: torch.Tensor, bias: torch.Tensor, weight_t: torch.Tensor) -> torch.Tensor:
-            out = h.new_empty(n, weight_t.shape[1])
-            for row, size, _ in groups:
-                addmm(bias, h.narrow(0, row, size), weight_t, out=out.narrow(0, row, size))
-            return out
-
-        d = x.shape[-1]
-        shape, heads = (d,), self.heads
-        gelu_ = torch._C._nn.gelu_
-        for ln1w, ln1b, eps1, wqkv, bqkv, wo, bo, ln2w, ln2b, eps2, wu, bu, wd, bd, kv, kc, vc in self.layers:
-            h = layer_norm(x, shape, ln1w, ln1b, eps1)
-            qkv = linear(h, bqkv, wqkv).view(1, n, 3, heads, d // heads).permute(2, 0, 3, 1, 4)
-            kv.narrow(3, first, n).copy_(qkv.narrow(0, 1, 2))
-            q = qkv.select(0, 0)
-            att = torch.cat([
-                attention(q.narrow(2, row, size), kc.narrow(2, 0, keys), vc.narrow(2, 0, keys), attn_mask=m)
-                for (row, size, keys), m in zip(groups, masks, strict=True)
-            ], dim=2)  # fmt: skip
-            x.add_(linear(att.transpose(1, 2).reshape(n, d), bo, wo))
-            x.add_(linear(gelu_(linear(layer_norm(x, shape, ln2w, ln2b, eps2), bu, wu)), bd, wd))
-        cache.length = stop
-        w, b, eps = self.head
-        h = layer_norm(x.index_select(0, torch.tensor(ends) - 1), shape, w, b, eps)
-        return torch.cat([torch.mm(h.narrow(0, i, 1), self.head_weight) for i in range(len(sizes))])
+        return torch.mm(layer_norm(x.narrow(0, n - 1, 1), shape, w, b, eps), self.head_weight).view(-1)
 
 
 def _best(logits: torch.Tensor, allowed: TokenSet) -> int:
