@@ -7,10 +7,13 @@ Run::
 
 Each recorded row of ``<dir>/episodes.jsonl`` names its task, suite, policy, episode (initial
 state), seed, step limit, image size and offscreen multisamples (``render_samples``; a row without
-it was rendered with the model's own); the row is re-run with the **shipped** checkpoints (a
-row recorded with another checkpoint folder is re-run with the shipped files, and a row whose
-``checkpoint_sha256`` differs from the shipped file's is reported as such). ``success``, ``steps``,
-``success_step`` and ``rewinds`` must match. Exit status 1 when any row differs.
+it was rendered with the model's own); the row is re-run with the checkpoints it was recorded
+with when they are committed here: a ``checkpoints`` folder given relative to the repository root
+that exists in it (``benchmarks/checkpoints/<name>/``, a model kept for the results recorded with
+it). Any other row is re-run with the **shipped** checkpoints (a row recorded with a scratch
+folder is re-run with the shipped files). A row whose ``checkpoint_sha256`` differs from the
+re-run's file is reported as such. ``success``, ``steps``, ``success_step`` and ``rewinds`` must
+match. Exit status 1 when any row differs.
 """
 
 from __future__ import annotations
@@ -28,10 +31,26 @@ from spr_reference.eval import EpisodeJob, load_records, run_job
 from spr_reference.eval.episode import close_envs
 
 COMPARED = ("success", "steps", "success_step", "rewinds")
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def committed_checkpoints(recorded: object) -> str | None:
+    """The row's checkpoint folder when it is committed in the repository, else ``None`` (shipped).
+
+    Only a path relative to the repository root counts, returned absolute so the re-run does not
+    depend on the working directory.
+    """
+    if not isinstance(recorded, str) or Path(recorded).is_absolute():
+        return None
+    folder = ROOT / recorded
+    return str(folder) if folder.is_dir() else None
 
 
 def job_from_record(record: dict[str, object], log_dir: str) -> EpisodeJob:
-    """The job that recorded ``record``, with the shipped checkpoints and logs under ``log_dir``.
+    """The job that recorded ``record``, with logs under ``log_dir``.
+
+    Its checkpoints are the recorded folder when it is committed here, else the shipped ones
+    (:func:`committed_checkpoints`).
 
     A row of a named monitor config records it as ``{"name": NAME, **config}``; the job takes it
     back as ``(NAME, config JSON)``, the form ``spr eval`` hands its workers.
@@ -42,11 +61,12 @@ def job_from_record(record: dict[str, object], log_dir: str) -> EpisodeJob:
     if isinstance(named, dict):
         config = {k: v for k, v in named.items() if k != "name"}
         recorded["monitor_config"] = (str(named["name"]), json.dumps(config))
-    return EpisodeJob(**{**recorded, "checkpoints": None, "log_dir": log_dir})
+    checkpoints = committed_checkpoints(record.get("checkpoints"))
+    return EpisodeJob(**{**recorded, "checkpoints": checkpoints, "log_dir": log_dir})
 
 
 def rerun(record: dict[str, object], log_dir: str) -> dict[str, object]:
-    """Run the recorded row's episode again, with the shipped checkpoints."""
+    """Run the recorded row's episode again (its checkpoints: :func:`job_from_record`)."""
     return run_job(job_from_record(record, log_dir))
 
 
@@ -73,7 +93,7 @@ def main() -> int:
             ]
             recorded_hash, shipped_hash = row.get("checkpoint_sha256"), new.get("checkpoint_sha256")
             if recorded_hash is not None and recorded_hash != shipped_hash:
-                problems.insert(0, "recorded with other checkpoint bytes than the shipped file")
+                problems.insert(0, "recorded with other checkpoint bytes than the re-run's file")
             if new.get("status") != "ok":
                 problems = [f"crashed: {new.get('error')}"]
             differ += bool(problems)

@@ -78,3 +78,24 @@ def test_every_recorded_row_rebuilds_its_own_job(verify) -> None:
         for row in rows:
             job = verify.job_from_record(row, "/new/logs")
             assert (job.job_id, job.render_samples) == (row["job_id"], row.get("render_samples")), folder
+
+
+@pytest.mark.parametrize(("recorded", "expected"), [
+    ("benchmarks/checkpoints/kept", "benchmarks/checkpoints/kept"),  # committed here: re-run with it
+    ("benchmarks/checkpoints/missing", None),  # a folder that is not here: the shipped files
+    ("ckpt_v2", None),  # a scratch folder of the recording session
+    (None, None),  # recorded with the shipped files
+])  # fmt: skip
+def test_a_row_is_rerun_with_its_checkpoints_only_when_they_are_committed(
+    verify, monkeypatch: pytest.MonkeyPatch, tmp_path: Path, recorded: str | None, expected: str | None
+) -> None:
+    (tmp_path / "benchmarks" / "checkpoints" / "kept").mkdir(parents=True)
+    monkeypatch.setattr(verify, "ROOT", tmp_path)
+    job = verify.job_from_record({**ROW, "checkpoints": recorded}, "/new/logs")
+    assert job.checkpoints == (None if expected is None else str(tmp_path / expected))
+
+
+def test_an_absolute_checkpoint_folder_is_never_taken_for_a_committed_one(verify, tmp_path: Path) -> None:
+    assert tmp_path.is_dir()
+    job = verify.job_from_record({**ROW, "checkpoints": str(tmp_path)}, "/new/logs")
+    assert job.checkpoints is None
