@@ -137,3 +137,21 @@ def test_demos_with_images_curate_without_a_warning(
     with caplog.at_level(logging.WARNING):
         assert _run(str(demo_file), str(tmp_path / "out")) == 0
     assert "has no images" not in caplog.text
+
+
+def test_train_init_names_a_missing_checkpoint(
+    demo_file: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """``spr train --init`` of a file that is not there: exit 1, the file named, nothing written."""
+    pytest.importorskip("torch")
+    pytest.importorskip("safetensors")
+    from spr_reference.cli import main
+
+    assert _run(str(demo_file), str(tmp_path / "out")) == 0
+    missing = tmp_path / "base.safetensors"
+    with caplog.at_level(logging.ERROR):
+        code = main(["train", "--data", str(tmp_path / "out"), "--init", str(missing),
+                     "--out", str(tmp_path / "run"), "--quiet"])  # fmt: skip
+    assert code == 1
+    assert "train failed: " in caplog.text and str(missing) in caplog.text
+    assert not (tmp_path / "run" / "model.safetensors").exists()

@@ -150,6 +150,31 @@ def test_resume_refuses_another_model_config(tmp_path: Path, samples: list[Sampl
         train(samples, tiny_train_config(steps=4, variant="baseline"), tmp_path, **QUIET)
 
 
+def test_fine_tuning_starts_from_the_given_checkpoint(tmp_path: Path, samples: list[Sample]) -> None:
+    base = train(samples, tiny_train_config(steps=20, lr=1e-2), tmp_path / "base", **QUIET)
+    export = export_checkpoint(base.model_path, tmp_path / "base16.safetensors")  # float16, as shipped
+    scratch = train(samples, tiny_train_config(steps=2), tmp_path / "scratch", **QUIET)
+    lines: list[str] = []
+    tuned = train(samples, tiny_train_config(steps=2), tmp_path / "tuned", init=export, log=lines.append)
+    assert any("fine-tuning from" in line for line in lines)
+    # the first loss is the trained network's, far below a fresh network's
+    assert tuned.losses[0] < 0.8 * scratch.losses[0]
+    info = load_checkpoint(tuned.model_path).info
+    assert info["init"]["file"] == "base16.safetensors" and len(info["init"]["sha256"]) == 64
+    tokenizer = load_checkpoint(tuned.model_path).tokenizer
+    assert tokenizer.to_json() == load_checkpoint(export).tokenizer.to_json()
+
+
+def test_fine_tuning_refuses_another_model_config_and_names_a_missing_file(
+    tmp_path: Path, samples: list[Sample], trained: Path
+) -> None:
+    with pytest.raises(ModelError, match="was trained with another model config"):
+        train(samples, tiny_train_config(variant="baseline"), tmp_path / "a", init=trained, **QUIET)
+    with pytest.raises(CheckpointError, match=r"nope\.safetensors"):
+        train(samples, tiny_train_config(), tmp_path / "b", init=tmp_path / "nope.safetensors", **QUIET)
+    assert not (tmp_path / "a" / "model.safetensors").exists()
+
+
 def test_a_wrist_camera_model_trains_and_needs_the_wrist_image(tmp_path: Path, samples: list[Sample]) -> None:
     from dataclasses import replace
     from types import SimpleNamespace

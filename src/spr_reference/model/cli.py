@@ -4,6 +4,7 @@ Example::
 
     spr train --data out/records --config cfg.json --out runs/lift
     spr train --data rec/task0 rec/task1 rec/task2 --out runs/multi   # one model, several folders
+    spr train --data rec/new --init runs/multi/model.safetensors --steps 1000 --out runs/tuned  # fine-tune
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--variant", choices=variants, default=None,
                    help="override the config's variant")  # fmt: skip
     p.add_argument("--steps", type=int, default=None, help="override the config's number of steps")
+    p.add_argument("--init", type=Path, default=None, metavar="CHECKPOINT",
+                   help="fine-tune: start from this checkpoint (weights, tokenizer, action statistics; "
+                        "its model config must match the training config's)")  # fmt: skip
     p.add_argument(
         "--no-resume", action="store_true", help="start afresh (refused when --out already holds a run)"
     )
@@ -68,7 +72,7 @@ def run_train(args: argparse.Namespace) -> int:
             part = load_samples(folder)
             _log.info("%d samples from %s", len(part), folder)
             samples.extend(part)
-        result = train(samples, config, args.out, resume=not args.no_resume, log=_log.info)
+        result = train(samples, config, args.out, resume=not args.no_resume, init=args.init, log=_log.info)
     except (ModelError, ValueError, OSError) as err:
         _log.error("train failed: %s", err)
         return 1

@@ -12,6 +12,7 @@ resume (``resume=False``) refuses a folder that already holds one, so two runs n
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
@@ -234,6 +235,7 @@ def train(
     out: str | Path,
     *,
     resume: bool = True,
+    init: str | Path | None = None,
     log: Callable[[str], None] = print,
 ) -> TrainResult:
     """Train a model on ``samples``; resumes from the latest checkpoint under ``out`` if asked.
@@ -243,7 +245,15 @@ def train(
         config: the training config.
         out: output folder (checkpoints, ``model.safetensors``, ``metrics.jsonl``).
         resume: continue from ``out/checkpoints`` when a checkpoint is there.
+        init: fine-tune: start from this checkpoint's weights, tokenizer and action statistics
+            (training or float16 export; its model config must be the one ``config`` trains)
+            instead of a fresh network. A run resumed from ``out/checkpoints`` ignores it.
         log: where progress lines go.
+
+    Raises:
+        ModelError: no samples, a run already in ``out`` with ``resume=False``, or a checkpoint
+            (``init`` or the one resumed) trained with another model config.
+        CheckpointError: ``init`` is missing or unreadable (the message names the file).
     """
     out = Path(out)
     if not resume and (used := _previous_run(out)) is not None:
@@ -270,7 +280,19 @@ def train(
             raise ModelError(f"{previous} was trained with another model config; use a new output folder")
         start_step = int(ckpt.info.get("step", 0))
         log(f"resuming from {previous} (step {start_step})")
+        init_info = ckpt.info.get("init")
+    elif init is not None:
+        base = load_checkpoint(init)
+        if base.config != model_config:
+            raise ModelError(
+                f"{init} was trained with another model config than this training config's; "
+                "fine-tuning needs the same network"
+            )
+        tok, stats, net = base.tokenizer, base.stats, base.net
+        init_info = {"file": Path(init).name, "sha256": hashlib.sha256(Path(init).read_bytes()).hexdigest()}
+        log(f"fine-tuning from {init} (step {base.info.get('step', '?')} of its own run)")
     else:
+        init_info = None
         texts = [s.instruction for s in samples]
         texts += [st.description for s in samples for st in (s.plan.subtasks or ()) if st.description]
         tok = SPRTokenizer.build(texts, min_count=config.min_word_count)
@@ -339,6 +361,8 @@ def train(
             log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in record.items()))
         if done % config.checkpoint_every == 0 or done == config.steps:
             info = {"step": done, "variant": config.variant, "metrics": metrics, "train": config.model_dump()}
+            if init_info is not None:
+                info["init"] = init_info
             save_checkpoint(
                 out / "checkpoints" / f"step-{done:06d}.safetensors",
                 net,
@@ -350,6 +374,8 @@ def train(
             _prune(out, config.keep_checkpoints)
     elapsed = time.perf_counter() - t0
     info = {"step": config.steps, "variant": config.variant, "metrics": metrics, "train": config.model_dump()}
+    if init_info is not None:
+        info["init"] = init_info
     model_path = save_checkpoint(out / "model.safetensors", net, tok, stats, info=info)
     return TrainResult(model_path, config.steps, losses, metrics, seen / elapsed if elapsed > 0 else 0.0)
 
