@@ -4,6 +4,8 @@ Run::
 
     MUJOCO_GL=egl python benchmarks/verify_results.py benchmarks/results/lift --sample 20 --seed 0
     MUJOCO_GL=egl python benchmarks/verify_results.py benchmarks/results/libero_object/held   # every row
+    # the failures of one policy, re-run: do they reproduce, and how did each fail (failure modes)
+    MUJOCO_GL=egl python benchmarks/verify_results.py DIR --policy spr+no-monitor --suite nominal --failed
 
 Each recorded row of ``<dir>/episodes.jsonl`` names its task, suite, policy, episode (initial
 state), seed, step limit, image size and offscreen multisamples (``render_samples``; a row without
@@ -14,6 +16,10 @@ it). Any other row is re-run with the **shipped** checkpoints (a row recorded wi
 folder is re-run with the shipped files). A row whose ``checkpoint_sha256`` differs from the
 re-run's file is reported as such. ``success``, ``steps``, ``success_step`` and ``rewinds`` must
 match. Exit status 1 when any row differs.
+
+Every re-run also says what the simulator saw (``spr_reference.eval.failure_modes``): each line
+names the episode's failure mode, and the summary counts them per task, so the failures of a
+recorded run can be explained without re-recording it.
 """
 
 from __future__ import annotations
@@ -75,14 +81,26 @@ def main() -> int:
     parser.add_argument("results", type=Path, help="a folder with episodes.jsonl")
     parser.add_argument("--sample", type=int, default=0, help="re-run this many random rows (0: all)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the row sample")
+    parser.add_argument("--policy", default=None, help="only the rows of this policy")
+    parser.add_argument("--suite", default=None, help="only the rows of this suite")
+    parser.add_argument("--failed", action="store_true", help="only the rows recorded as failures")
     args = parser.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
     rows = sorted(
-        (r for r in load_records(args.results) if r.get("status") == "ok"), key=lambda r: r["job_id"]
+        (
+            r
+            for r in load_records(args.results)
+            if r.get("status") == "ok"
+            and args.policy in (None, r.get("policy"))
+            and args.suite in (None, r.get("suite"))
+            and not (args.failed and r.get("success"))
+        ),
+        key=lambda r: r["job_id"],
     )
     if args.sample:
         rows = random.Random(args.seed).sample(rows, min(args.sample, len(rows)))
     differ = 0
+    modes: dict[str, dict[str, int]] = {}
     with tempfile.TemporaryDirectory() as logs:
         for n, row in enumerate(rows, 1):
             new = rerun(row, logs)
@@ -98,9 +116,14 @@ def main() -> int:
                 problems = [f"crashed: {new.get('error')}"]
             differ += bool(problems)
             status = "DIFFERS " + "; ".join(problems) if problems else "same"
-            print(f"[{n}/{len(rows)}] {row['job_id']}: {status}", flush=True)
+            mode = str(new.get("failure_mode"))
+            per_task = modes.setdefault(str(row["task"]), {})
+            per_task[mode] = per_task.get(mode, 0) + 1
+            seen = f"{mode}; grasp {new.get('grasp')}"
+            print(f"[{n}/{len(rows)}] {row['job_id']}: {status} ({seen})", flush=True)
     close_envs()
-    print(json.dumps({"rows": len(rows), "differ": differ, "results": str(args.results)}))
+    summary = {"rows": len(rows), "differ": differ, "results": str(args.results), "failure_modes": modes}
+    print(json.dumps(summary))
     return 1 if differ else 0
 
 

@@ -99,3 +99,32 @@ def test_an_absolute_checkpoint_folder_is_never_taken_for_a_committed_one(verify
     assert tmp_path.is_dir()
     job = verify.job_from_record({**ROW, "checkpoints": str(tmp_path)}, "/new/logs")
     assert job.checkpoints is None
+
+
+def test_the_filters_pick_the_rows_and_the_summary_counts_failure_modes(
+    verify, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = {**ROW, "status": "ok", "steps": 560, "success_step": None, "rewinds": 0, "success": False}
+    rows = [
+        {**base, "job_id": "a", "policy": "spr+no-monitor"},
+        {**base, "job_id": "b", "policy": "spr+no-monitor", "success": True, "success_step": 90},
+        {**base, "job_id": "c", "policy": "spr+calibrated"},
+        {**base, "job_id": "d", "policy": "spr+no-monitor", "suite": "drop"},
+    ]
+    (tmp_path / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    rerun: list[str] = []
+
+    def fake_rerun(record: dict, logs: str) -> dict:
+        rerun.append(record["job_id"])
+        return {**record, "failure_mode": "never grasped", "grasp": {"first_grasp": None}}
+
+    monkeypatch.setattr(verify, "rerun", fake_rerun)
+    monkeypatch.setattr(verify, "close_envs", lambda: None)
+    argv = [str(tmp_path), "--policy", "spr+no-monitor", "--suite", "nominal", "--failed"]
+    monkeypatch.setattr("sys.argv", ["verify_results.py", *argv])
+    assert verify.main() == 0
+    assert rerun == ["a"]
+    out = capsys.readouterr().out
+    assert "[1/1] a: same (never grasped; grasp {'first_grasp': None})" in out
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert (summary["rows"], summary["failure_modes"]) == (1, {"libero_object/8": {"never grasped": 1}})

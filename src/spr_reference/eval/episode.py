@@ -196,6 +196,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
     start = time.perf_counter()
     try:
         from progress_monitor import MonitorConfig
+        from spr_reference.eval.failure_modes import GraspTracker, failure_mode
         from spr_reference.eval.policies import resolve_policy
         from spr_reference.eval.suites import suite_setup
         from spr_reference.loop import run_episode
@@ -231,6 +232,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
             record["init_state"] = init_state
         else:
             raise ValueError(f"init_states must be 'fixed' or 'fresh', actual value: {job.init_states!r}")
+        tracker = GraspTracker()  # reads the simulator only: the episode is the same with it
         result = run_episode(
             env,
             policy,
@@ -240,7 +242,9 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
             render=spec.kind != "expert",
             faults=setup.faults,
             seed=job.seed,
+            hooks=[tracker],
         )
+        grasp = tracker.trace()
         rewind_steps = [q.step for q in result.queries if getattr(q.decision, "rewind_started", False)]
         record.update(
             status="ok",
@@ -255,6 +259,8 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
             faults=[list(f) for f in result.faults],
             queries=len(result.queries),
             policy_time=result.policy_time,
+            grasp=grasp.to_dict(),
+            failure_mode=failure_mode(grasp, success=result.success),
             instruction=env.instruction,
             log=str(job.log_path),
         )
