@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from spr_reference.eval import EvalConfig, evaluate, load_records, plan_jobs, run_job, run_jobs
-from spr_reference.eval.episode import file_sha256
+from spr_reference.model.checkpoint_files import file_sha256
 
 pytestmark = pytest.mark.sim
 

@@ -21,9 +21,10 @@ from spr_reference.cli import main
 from spr_reference.eval import EpisodeJob, EvalConfig, evaluate, load_records, plan_jobs
 from spr_reference.eval import report as report_module
 from spr_reference.eval import run as run_module
-from spr_reference.eval.episode import episode_seed, file_sha256
+from spr_reference.eval.episode import episode_seed
 from spr_reference.eval.policies import default_checkpoint_dir
 from spr_reference.eval.resume import COMPARED, ResumeMismatchError, planned_fields, row_mismatch
+from spr_reference.model.checkpoint_files import file_sha256
 
 pytest.importorskip("robosuite")
 

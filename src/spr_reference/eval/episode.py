@@ -9,7 +9,6 @@ with ``status="crashed"`` and the error text: a crashed episode is never dropped
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -20,6 +19,8 @@ from collections import Counter, OrderedDict
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Final
+
+from spr_reference.model.checkpoint_files import checkpoint_model_config, file_sha256
 
 __all__ = ["EpisodeJob", "episode_seed", "run_job", "write_episode_log"]
 
@@ -101,8 +102,6 @@ def _env(task: str, image_size: int, wrist: bool = False, render_samples: int | 
 FRESH_EVAL_SEED: Final = 100_000
 """Fresh evaluation states use seeds from here on (``spr collect`` demos use seeds from 0)."""
 
-_HASHES: dict[tuple[str, int, int], str] = {}
-
 
 def close_envs() -> None:
     """Close this process's cached simulators (each in its own GL context), e.g. before exit."""
@@ -112,24 +111,10 @@ def close_envs() -> None:
     _POLICIES.clear()
 
 
-def file_sha256(path: str | Path) -> str:
-    """The sha256 of a file (cached per path, size and modification time)."""
-    st = os.stat(path)
-    key = (str(path), st.st_size, st.st_mtime_ns)
-    if key not in _HASHES:
-        digest = hashlib.sha256()
-        with open(path, "rb") as f:
-            for block in iter(lambda: f.read(1 << 20), b""):
-                digest.update(block)
-        _HASHES[key] = digest.hexdigest()
-    return _HASHES[key]
-
-
 def _needs_wrist(model_key: str) -> bool:
     """Whether the policy's checkpoint (a file path key) reads the wrist camera."""
     if not model_key.endswith(".safetensors"):
         return False
-    from spr_reference.model.checkpoint_files import checkpoint_model_config
 
     return bool(checkpoint_model_config(model_key).get("wrist", False))
 

@@ -26,7 +26,8 @@ from contextlib import suppress
 from pathlib import Path
 from typing import Any, Final
 
-from spr_reference.eval.episode import EpisodeJob, file_sha256
+from spr_reference.eval.episode import EpisodeJob
+from spr_reference.model.checkpoint_files import file_sha256
 
 __all__ = ["COMPARED", "ResumeMismatchError", "planned_fields", "resumable_records", "row_mismatch"]
 

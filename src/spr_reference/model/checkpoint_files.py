@@ -11,14 +11,17 @@ Example:
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import struct
 from pathlib import Path
 from typing import Any
 
-__all__ = ["checkpoint_filename", "checkpoint_model_config", "find_checkpoint"]
+__all__ = ["checkpoint_filename", "checkpoint_model_config", "file_sha256", "find_checkpoint"]
 
 _MAX_HEADER = 16 * 1024 * 1024
+_HASHES: dict[tuple[str, int, int], str] = {}
 
 
 def checkpoint_filename(task: str, variant: str = "full") -> str:
@@ -60,3 +63,16 @@ def checkpoint_model_config(path: str | Path) -> dict[str, Any]:
     if not isinstance(config, dict):
         raise ValueError(f"{str(path)!r}: the stored model config is not an object")
     return config
+
+
+def file_sha256(path: str | Path) -> str:
+    """The sha256 of a file (cached per path, size and modification time)."""
+    st = os.stat(path)
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    if key not in _HASHES:
+        digest = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+        _HASHES[key] = digest.hexdigest()
+    return _HASHES[key]

@@ -12,7 +12,6 @@ resume (``resume=False``) refuses a folder that already holds one, so two runs n
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import re
@@ -30,6 +29,7 @@ from progress_monitor import BIN_CENTERS
 from progress_monitor.atomic import atomic_write, remove_stale_temps
 from spr_reference.model.augment import augment_batch, step_generator
 from spr_reference.model.checkpoint import load_checkpoint, load_optimizer, optimizer_path, save_checkpoint
+from spr_reference.model.checkpoint_files import file_sha256
 from spr_reference.model.config import TrainConfig
 from spr_reference.model.data import ActionStats, Sample, check_sample, variant_plan
 from spr_reference.model.errors import ModelError, TokenizerError
@@ -289,7 +289,7 @@ def train(
                 "fine-tuning needs the same network"
             )
         tok, stats, net = base.tokenizer, base.stats, base.net
-        init_info = {"file": Path(init).name, "sha256": hashlib.sha256(Path(init).read_bytes()).hexdigest()}
+        init_info = {"file": Path(init).name, "sha256": file_sha256(init)}
         log(f"fine-tuning from {init} (step {base.info.get('step', '?')} of its own run)")
     else:
         init_info = None
@@ -332,6 +332,11 @@ def train(
     )
     losses: list[float] = []
     metrics: dict[str, float] = {}
+
+    def run_info(step: int) -> dict[str, Any]:  # what every checkpoint of this run records
+        info = {"step": step, "variant": config.variant, "metrics": metrics, "train": config.model_dump()}
+        return info if init_info is None else {**info, "init": init_info}
+
     metric_lines = _kept_metrics(out / "metrics.jsonl", start_step)
     bar = _progress(range(start_step, config.steps), config.progress)
     t0, seen = time.perf_counter(), 0
@@ -360,23 +365,17 @@ def train(
             atomic_write(out / "metrics.jsonl", "\n".join(metric_lines) + "\n")
             log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in record.items()))
         if done % config.checkpoint_every == 0 or done == config.steps:
-            info = {"step": done, "variant": config.variant, "metrics": metrics, "train": config.model_dump()}
-            if init_info is not None:
-                info["init"] = init_info
             save_checkpoint(
                 out / "checkpoints" / f"step-{done:06d}.safetensors",
                 net,
                 tok,
                 stats,
-                info=info,
+                info=run_info(done),
                 optimizer=optimizer,
             )
             _prune(out, config.keep_checkpoints)
     elapsed = time.perf_counter() - t0
-    info = {"step": config.steps, "variant": config.variant, "metrics": metrics, "train": config.model_dump()}
-    if init_info is not None:
-        info["init"] = init_info
-    model_path = save_checkpoint(out / "model.safetensors", net, tok, stats, info=info)
+    model_path = save_checkpoint(out / "model.safetensors", net, tok, stats, info=run_info(config.steps))
     return TrainResult(model_path, config.steps, losses, metrics, seen / elapsed if elapsed > 0 else 0.0)
 
 
