@@ -12,8 +12,9 @@ time, for
 - ``robosuite``: ``sim.render`` as the harness called it before (the baseline);
 - ``harness``: ``SimEnv.render`` today (:func:`spr_reference.sim.frames.render_raw`, geoms outside
   the view left out);
-- pixel-changing variants, measured but never defaults: ``msaa0`` (no multisampling),
-  ``size16`` (a 16 px frame, the cost of the triangles alone);
+- pixel-changing variants: ``msaa0`` (no multisampling), ``harness_msaa0`` (``SimEnv.render``
+  without multisampling: the frames of a model trained on them, ``ModelConfig.render_samples =
+  0``), ``size16`` (a 16 px frame, the cost of the triangles alone);
 - settings that turned out not to matter here: ``buffer128`` (a 128 x 128 offscreen buffer instead
   of 640 x 480), ``no_reflection``/``no_skybox``/``no_shadow`` (render flags off).
 
@@ -118,6 +119,7 @@ def in_process(rounds: int, frames: int, size: int) -> dict[str, Any]:
         ),
         "buffer128": (lambda: _set_buffer(env, size, size, default_buffer[2]), robosuite),
         "msaa0": (lambda: _set_buffer(env, *default_buffer[:2], 0), robosuite),
+        "harness_msaa0": (lambda: _set_buffer(env, *default_buffer[:2], 0), env.render),
         "size16": (lambda: None, lambda cam: robosuite(cam, 16)),
         "no_reflection": (lambda: None, with_flag(flag.mjRND_REFLECTION)),
         "no_skybox": (lambda: None, with_flag(flag.mjRND_SKYBOX)),

@@ -5,15 +5,22 @@ Run::
     MUJOCO_GL=egl python benchmarks/recipe.py libero_object --demos 30 --out runs/recipe-libero_object
     MUJOCO_GL=egl python benchmarks/recipe.py lift --demos 40 --stop-after train
     MUJOCO_GL=egl python benchmarks/recipe.py libero_object --faults drop-lifted,drop,knock --fault-every 3
+    MUJOCO_GL=egl python benchmarks/recipe.py libero_object --demos 55,30,55,30,55,30,30,55,30,55 \
+        --config src/spr_reference/model/configs/libero_object_fast.json --out runs/recipe-fast
 
 Stages (each skipped when its output is complete, so rerunning the same command resumes):
 
 1. ``collect``: ``spr collect`` per task, fresh initial states from the task's own sampler
-   (``--init-states random``: never the benchmark's fixed evaluation states), ``--jobs`` at a time;
-   a task's file appears atomically when its demos are done. ``--faults KINDS --fault-every K``
+   (``--init-states random``: never the benchmark's fixed evaluation states), in chunks of
+   ``--chunk-demos`` (chunk ``k`` from seed ``--seed + 1000 k``), ``--jobs`` chunks at a time,
+   every task's first chunk before any second one; a chunk's file appears atomically when its
+   demos are done, so a stopped run loses at most the chunks in progress. The frames are
+   rendered with the training config's ``model.render_samples`` (``spr collect
+   --render-samples``). ``--faults KINDS --fault-every K``
    (passed to ``spr collect``, checked before anything runs) makes every K-th episode a recovery
-   demo; a rerun refuses demo files collected with other fault settings (give another ``--out``).
-2. ``curate``: ``spr curate`` per task (resumes by itself).
+   demo; a rerun refuses demo files collected with other fault or multisample settings (give
+   another ``--out``).
+2. ``curate``: ``spr curate`` per chunk (resumes by itself).
 3. ``train``: ``spr train`` on every task's records (resumes from its latest checkpoint).
 4. ``export``: the float16 checkpoint ``<out>/checkpoints/<suite>.safetensors``.
 5. ``eval``: ``spr eval`` on the 50 fixed initial states of every task (held out: no demo comes
@@ -70,48 +77,108 @@ def fault_settings(args: argparse.Namespace) -> dict[str, Any] | None:
     return None if schedule is None else schedule.settings()
 
 
-def _recorded_faults(path: Path) -> Any:
-    """The ``faults`` entry of a demo file's recorded settings (``None`` when it has none)."""
+def _recorded(path: Path) -> tuple[Any, Any]:
+    """The ``faults`` entry and the frames' multisamples of a demo file's recorded settings."""
     import json
 
     import h5py
 
     with h5py.File(path, "r") as handle:
-        return json.loads(handle["data"].attrs.get("env_args", "{}")).get("faults")
+        settings = json.loads(handle["data"].attrs.get("env_args", "{}"))
+    return settings.get("faults"), settings.get("config", {}).get("render_samples")
+
+
+CHUNK_SEEDS = 1000
+"""Chunk ``k`` of a task draws its fresh states from seeds ``--seed + k * CHUNK_SEEDS`` on."""
+
+
+def chunk_sizes(demos: int, size: int) -> list[int]:
+    """Demos per collection chunk: ``size`` each, the remainder joining the last.
+
+    >>> chunk_sizes(55, 15), chunk_sizes(30, 15), chunk_sizes(6, 15)
+    ([15, 15, 25], [15, 15], [6])
+    """
+    if demos < 1 or not 1 <= size <= CHUNK_SEEDS:
+        raise SystemExit(
+            f"recipe: demos must be >= 1 and --chunk-demos in [1, {CHUNK_SEEDS}], actual: {demos}, {size}"
+        )
+    n = max(1, demos // size)
+    return [size] * (n - 1) + [demos - size * (n - 1)]
+
+
+def demos_per_task(text: str, tasks: list[str]) -> list[int]:
+    """``--demos``: one count for every task (``30``) or one per task (``55,30,...``).
+
+    >>> demos_per_task("30", ["a", "b"]), demos_per_task("5,7", ["a", "b"])
+    ([30, 30], [5, 7])
+    """
+    try:
+        counts = [int(part) for part in text.split(",")]
+    except ValueError:
+        raise SystemExit(
+            f"recipe: --demos must be an integer or a comma list of integers, actual value: {text!r}"
+        ) from None
+    if len(counts) == 1:
+        counts *= len(tasks)
+    if len(counts) != len(tasks) or min(counts) < 1:
+        raise SystemExit(
+            f"recipe: --demos needs one count >= 1, or one per task ({len(tasks)}), actual value: {text!r}"
+        )
+    return counts
+
+
+def demo_chunks(tasks: list[str], args: argparse.Namespace) -> list[tuple[str, int, int]]:
+    """``(task, chunk, demos)`` in collection order: every task's first chunk, then the second, ..."""
+    per_task = [chunk_sizes(n, args.chunk_demos) for n in demos_per_task(str(args.demos), tasks)]
+    rounds = max(len(sizes) for sizes in per_task)
+    return [
+        (task, k, sizes[k])
+        for k in range(rounds)
+        for task, sizes in zip(tasks, per_task, strict=True)
+        if k < len(sizes)
+    ]
+
+
+def demo_file(out: Path, task: str, chunk: int) -> Path:
+    """Where chunk ``chunk`` of ``task``'s demos goes."""
+    return out / "demos" / f"{task.replace('/', '_')}_c{chunk}.hdf5"
 
 
 def collect(tasks: list[str], out: Path, args: argparse.Namespace) -> None:
-    """Collect every task's demos, ``args.jobs`` tasks at a time.
+    """Collect every task's demos in chunks (a file each, written when its demos are done, so a
+    stopped run keeps its finished chunks), ``args.jobs`` chunks at a time.
 
     Raises:
-        SystemExit: a collector failed, or a demo file from an earlier run has other fault settings.
+        SystemExit: a collector failed, or a demo file from an earlier run has other fault or
+            multisample settings.
     """
-    demos = out / "demos"
-    demos.mkdir(parents=True, exist_ok=True)
+    (out / "demos").mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "LP_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}  # one core per collector
-    wanted = fault_settings(args)
+    wanted = (fault_settings(args), args.render_samples)
     pending = []
-    for task in tasks:
-        path = demos / f"{task.replace('/', '_')}.hdf5"
+    for task, k, n in demo_chunks(tasks, args):
+        path = demo_file(out, task, k)
         if not path.is_file():
-            pending.append(task)
-        elif (found := _recorded_faults(path)) != wanted:
+            pending.append((task, k, n))
+        elif (found := _recorded(path)) != wanted:
             raise SystemExit(
-                f"recipe: {path} was collected with faults {found}, not {wanted}; "
-                "use another --out or the same --faults/--fault-every"
+                f"recipe: {path} was collected with faults {found[0]} and render_samples {found[1]}, not "
+                f"{wanted[0]} and {wanted[1]}; use another --out or the same --faults/--fault-every/config"
             )
     running: list[subprocess.Popen[bytes]] = []
     while pending or running:
         while pending and len(running) < args.jobs:
-            task = pending.pop(0)
-            cmd = _spr("collect", "--task", task, "--episodes", str(args.demos), "--image-size",
-                       str(args.image_size), "--init-states", "random", "--start-state", str(args.seed),
-                       "--out", str(demos / f"{task.replace('/', '_')}.hdf5"), "--quiet")  # fmt: skip
+            task, k, n = pending.pop(0)
+            cmd = _spr("collect", "--task", task, "--episodes", str(n), "--image-size", str(args.image_size),
+                       "--init-states", "random", "--start-state", str(args.seed + k * CHUNK_SEEDS),
+                       "--out", str(demo_file(out, task, k)), "--quiet")  # fmt: skip
             if args.wrist:
                 cmd.append("--wrist")
+            if args.render_samples is not None:
+                cmd += ["--render-samples", str(args.render_samples)]
             if args.faults is not None:
                 cmd += ["--faults", args.faults, "--fault-every", str(args.fault_every or 1)]
-            _log(f"collect {task}")
+            _log(f"collect {task} chunk {k} ({n} demos)")
             running.append(subprocess.Popen(cmd, env=env))
         time.sleep(2)
         for proc in [p for p in running if p.poll() is not None]:
@@ -120,15 +187,15 @@ def collect(tasks: list[str], out: Path, args: argparse.Namespace) -> None:
                 raise SystemExit(f"collection failed ({proc.args}), exit {proc.returncode}")
 
 
-def curate(tasks: list[str], out: Path) -> list[Path]:
-    """Curate every task's demos (``spr curate`` resumes a partial folder); returns the folders."""
+def curate(tasks: list[str], out: Path, args: argparse.Namespace) -> list[Path]:
+    """Curate every demo chunk (``spr curate`` resumes a partial folder); returns the folders."""
     folders = []
-    for task in tasks:
-        name = task.replace("/", "_")
-        folder = out / "records" / name
+    for task, k, _ in demo_chunks(tasks, args):
+        path = demo_file(out, task, k)
+        folder = out / "records" / path.stem
         done = folder / ".recipe-complete"
         if not done.is_file():
-            _run(_spr("curate", str(out / "demos" / f"{name}.hdf5"), str(folder), "--quiet"))
+            _run(_spr("curate", str(path), str(folder), "--quiet"))
             done.write_text("")
         folders.append(folder)
     return folders
@@ -137,7 +204,15 @@ def curate(tasks: list[str], out: Path) -> list[Path]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("suite", choices=sorted(SUITES))
-    parser.add_argument("--demos", type=int, default=30, help="demos per task (default 30)")
+    parser.add_argument(
+        "--demos", default="30", help="demos per task: one count (default 30) or one per task (55,30,...)"
+    )
+    parser.add_argument(
+        "--chunk-demos",
+        type=int,
+        default=15,
+        help="demos per collected file (default 15; the remainder joins the last)",
+    )
     parser.add_argument("--config", type=Path, default=None, help="training config (default: the suite's)")
     parser.add_argument("--out", type=Path, default=None, help="default runs/recipe-<suite>")
     parser.add_argument("--image-size", type=int, default=128)
@@ -163,11 +238,15 @@ def main() -> None:
     out = args.out or Path("runs") / f"recipe-{args.suite}"
     config = args.config or CONFIGS / f"{args.suite}.json"
     fault_settings(args)  # bad values stop the recipe before anything runs
+    demo_chunks(tasks, args)
+    from spr_reference.model.config import load_train_config
+
+    args.render_samples = load_train_config(config).model.render_samples  # frames as the model is trained on
     collect(tasks, out, args)
     if args.stop_after == "collect":
         return
     work = out
-    folders = curate(tasks, out)
+    folders = curate(tasks, out, args)
     if args.stop_after == "curate":
         return
     _run(_spr("train", "--data", *map(str, folders), "--config", str(config), "--out", str(work / "train")))

@@ -230,7 +230,8 @@ class _Done:
 
 
 def _args(**overrides: Any) -> Any:
-    base = dict(demos=6, image_size=128, seed=0, jobs=2, wrist=True, faults=None, fault_every=None)
+    base = dict(demos=6, chunk_demos=15, image_size=128, seed=0, jobs=2, wrist=True, faults=None,
+                fault_every=None, render_samples=None)  # fmt: skip
     return types.SimpleNamespace(**{**base, **overrides})
 
 
@@ -269,10 +270,50 @@ def test_recipe_refuses_bad_fault_flags_and_mixed_demo_files(
         recipe.fault_settings(_args(faults="drpo"))
     demos = tmp_path / "demos"
     demos.mkdir()
-    with DemoWriter(demos / "libero_object_0.hdf5", task="t", instruction="i", env_args={}):
+    with DemoWriter(demos / "libero_object_0_c0.hdf5", task="t", instruction="i", env_args={}):
         pass  # collected without faults
     with pytest.raises(
-        SystemExit, match=re.escape("was collected with faults None, not {'kinds': ['drop'], 'every': 1}")
+        SystemExit,
+        match=re.escape(
+            "with faults None and render_samples None, not {'kinds': ['drop'], 'every': 1} and None"
+        ),
     ):
         _commands(recipe, tmp_path, monkeypatch, faults="drop")
     assert _commands(recipe, tmp_path, monkeypatch) == []  # same settings: resumed, nothing to collect
+
+
+def test_recipe_collects_in_chunks_with_their_own_seeds_and_the_configs_frames(
+    recipe: types.ModuleType, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cmds = _commands(recipe, tmp_path, monkeypatch, demos="40", render_samples=0)
+
+    def flag(cmd: list[str], name: str) -> str:
+        return cmd[cmd.index(name) + 1]
+
+    flags = [(flag(c, "--episodes"), flag(c, "--start-state"), Path(flag(c, "--out")).name) for c in cmds]
+    assert flags == [("15", "0", "libero_object_0_c0.hdf5"), ("25", "1000", "libero_object_0_c1.hdf5")]
+    assert all(flag(c, "--render-samples") == "0" for c in cmds)
+    # a chunk on disk with other multisamples is refused, naming both settings
+    with DemoWriter(tmp_path / "demos" / "libero_object_0_c0.hdf5", task="t", instruction="i",
+                    env_args={"config": {"render_samples": 4}}):  # fmt: skip
+        pass
+    with pytest.raises(SystemExit, match=re.escape("render_samples 4, not None and 0")):
+        _commands(recipe, tmp_path, monkeypatch, demos="40", render_samples=0)
+
+
+def test_recipe_orders_chunks_task_by_task_and_names_bad_counts(recipe: types.ModuleType) -> None:
+    args = _args(demos="20,35", chunk_demos=10)
+    assert recipe.demo_chunks(["a", "b"], args) == [
+        ("a", 0, 10),
+        ("b", 0, 10),
+        ("a", 1, 10),
+        ("b", 1, 10),
+        ("b", 2, 15),
+    ]
+    for bad, shown in (
+        ("3,4,5", "one per task (2)"),
+        ("x", "comma list of integers"),
+        ("0", "one count >= 1"),
+    ):
+        with pytest.raises(SystemExit, match=re.escape(shown)):
+            recipe.demo_chunks(["a", "b"], _args(demos=bad))

@@ -139,6 +139,7 @@ def _collect(args: argparse.Namespace) -> int:
     from spr_reference.demos import DemoRecorder, DemoWriter
     from spr_reference.expert import ExpertConfig, ScriptedExpert
     from spr_reference.sim import EnvConfig, make_env
+    from spr_reference.sim.observation import check_render_samples
 
     for flag in ("depth", "wrist"):
         if getattr(args, flag) and args.image_size < 1:
@@ -157,7 +158,12 @@ def _collect(args: argparse.Namespace) -> int:
         return 2
     for stale in remove_stale_temps(args.out.parent):
         _log.info("removed %s (left by an interrupted run)", stale)
-    config = EnvConfig(image_size=args.image_size or 128)
+    try:
+        check_render_samples(args.render_samples)
+    except ValueError as err:
+        _log.error("--render-samples: %s", err)
+        return 2
+    config = EnvConfig(image_size=args.image_size or 128, render_samples=args.render_samples)
     env = make_env(args.task, config)
     expert = ScriptedExpert(env, ExpertConfig(chunk_size=args.chunk))
     recorder = DemoRecorder(image_size=args.image_size, depth=args.depth, wrist=args.wrist)
@@ -240,6 +246,14 @@ def add_collect_parser(commands: Any) -> argparse.ArgumentParser:
         "--wrist",
         action="store_true",
         help="also record the wrist camera at --image-size (obs/eye_in_hand_image)",
+    )
+    collect.add_argument(
+        "--render-samples",
+        type=int,
+        default=None,
+        metavar="N",
+        help="multisamples of the recorded frames (default: the scene's own, 4; 0: no anti-aliasing, "
+        "cheaper frames); recorded in the file, and a model trained on it is evaluated with the same",
     )
     collect.add_argument("--keep-failed", action="store_true", help="keep failed episodes under /failed")
     collect.add_argument("--max-steps", type=int, default=None, help="step limit (default: the task's)")

@@ -111,3 +111,36 @@ def test_a_folder_resumed_with_another_setting_reruns_and_reports_only_that_sett
     assert reported == [[(i, None) for i in plain], [(i, 0) for i in zero], [(i, 0) for i in zero],
                         [(i, None) for i in plain]]  # fmt: skip
     assert len(load_records(tmp_path)) == 4  # both settings stay recorded side by side
+
+
+def _checkpoint_trained_with(samples: int | None, folder: Path) -> Path:
+    """The shipped lift checkpoint with ``render_samples`` set in its stored model config."""
+    import json
+
+    from safetensors import safe_open
+    from safetensors.numpy import save_file
+
+    from spr_reference.eval.policies import default_checkpoint_dir
+
+    source = default_checkpoint_dir() / "lift.safetensors"
+    with safe_open(str(source), framework="numpy") as f:
+        tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (safe_open has no __iter__)
+        meta = dict(f.metadata())
+    meta["config"] = json.dumps({**json.loads(meta["config"]), "render_samples": samples})
+    folder.mkdir(parents=True, exist_ok=True)
+    save_file(tensors, str(folder / "lift.safetensors"), metadata=meta)
+    return folder
+
+
+@pytest.mark.parametrize(
+    ("trained", "asked", "used"), [(0, None, 0), (0, 4, 4), (None, None, None), (None, 2, 2)]
+)
+def test_a_model_is_rendered_as_it_was_trained_unless_asked_otherwise(
+    tmp_path: Path, trained: int | None, asked: int | None, used: int | None
+) -> None:
+    folder = _checkpoint_trained_with(trained, tmp_path / "ckpt")
+    policies = ["spr+no-monitor", "expert"]
+    jobs = plan_jobs(
+        _config(tmp_path / "out", policies=policies, checkpoints=str(folder), render_samples=asked)
+    )
+    assert {(j.policy, j.render_samples) for j in jobs} == {("spr+no-monitor", used), ("expert", asked)}

@@ -94,13 +94,19 @@ def test_random_networks_decode_the_same_answers(spec_index: int, seed: int, pix
 
 
 def small_logits_query(
-    seed: int, pixel: int, wrist: bool
+    seed: int, pixel: int, wrist: bool, shared: bool = False
 ) -> tuple[SPRNet, Grammar, torch.Tensor, torch.Tensor | None, torch.Tensor]:
     """A network, grammar, image, wrist image (or ``None``) and instruction of a close-call query.
 
     Unscaled random weights give small logits with close runners-up: rounding would show there.
     """
-    config = TINY.model_copy(update={"answer": AnswerSpec(chunk=3), "wrist": wrist, "wrist_grid": 2})
+    update = {
+        "answer": AnswerSpec(chunk=3),
+        "wrist": wrist,
+        "wrist_grid": 2,
+        "shared_encoder": wrist and shared,
+    }
+    config = TINY.model_copy(update=update)
     with torch.random.fork_rng():
         torch.manual_seed(seed)
         net = SPRNet(config, TOK.vocab_size).eval()
@@ -110,9 +116,11 @@ def small_logits_query(
 
 
 @settings(max_examples=10, deadline=None)
-@given(seed=st.integers(0, 2**16), pixel=st.integers(0, 255), wrist=st.booleans())
-def test_small_logits_and_a_wrist_camera_decode_the_same(seed: int, pixel: int, wrist: bool) -> None:
-    net, grammar, image, hand, instr = small_logits_query(seed, pixel, wrist)
+@given(seed=st.integers(0, 2**16), pixel=st.integers(0, 255), wrist=st.booleans(), shared=st.booleans())
+def test_small_logits_and_a_wrist_camera_decode_the_same(
+    seed: int, pixel: int, wrist: bool, shared: bool
+) -> None:
+    net, grammar, image, hand, instr = small_logits_query(seed, pixel, wrist, shared)
     fast = decode_answer(net, grammar, image, instr, hand)
     assert fast == reference_decode_answer(net, grammar, image, instr, hand)
 

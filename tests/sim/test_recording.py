@@ -64,6 +64,33 @@ def test_collect_from_the_fixed_states_records_their_indices(tmp_path: Path) -> 
     assert (demo.init_state, demo.init_seed) == (3, None)
 
 
+def test_collect_records_the_frames_multisamples(demo_file: Path, tmp_path: Path) -> None:
+    """``--render-samples 0`` renders without anti-aliasing and says so in the file's settings."""
+    out = tmp_path / "samples0.hdf5"
+    args = ["collect", "--task", "lift", "--episodes", "1", "--out", str(out), "--image-size", "32"]
+    assert main([*args, "--max-steps", "120", "--keep-failed", "--render-samples", "0", "--quiet"]) == 0
+    demos, default = read_demos(out), read_demos(demo_file)
+    assert demos.env_args["config"]["render_samples"] == 0
+    assert default.env_args["config"]["render_samples"] is None
+    # the same fresh state (seed 0), other pixels: the edges are no longer blended
+    first, before = demos.demos[0], default.demos[0]
+    np.testing.assert_array_equal(first.states[0], before.states[0])
+    assert not np.array_equal(first.obs["agentview_image"][0], before.obs["agentview_image"][0])
+
+
+def test_collect_refuses_bad_multisamples(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    out = tmp_path / "x.hdf5"
+    assert (
+        main(["collect", "--task", "lift", "--episodes", "1", "--out", str(out), "--render-samples", "99"])
+        == 2
+    )
+    assert (
+        "--render-samples: render_samples must be None or an integer in [0, 16], actual value: 99"
+        in caplog.text
+    )
+    assert not out.exists()
+
+
 def test_recorded_states_replay(demo_file: Path, lift_env: SimEnv) -> None:
     demo = read_demos(demo_file).demos[0]
     for k in (0, demo.num_samples // 2, demo.num_samples - 1):

@@ -151,8 +151,9 @@ def add_eval_parser(commands: Any) -> argparse.ArgumentParser:
         type=int,
         default=None,
         metavar="N",
-        help="multisamples of the offscreen frames (default: the model's own, 4); another value "
-        "changes the pixels the policy sees (0: no anti-aliasing, cheaper frames)",
+        help="multisamples of the offscreen frames (default: those the checkpoint was trained on, "
+        "its ModelConfig.render_samples, else the scene's own, 4); another value changes the pixels "
+        "the policy sees (0: no anti-aliasing, cheaper frames)",
     )
     p.add_argument("--checkpoints", type=Path, default=None, help="checkpoint folder (default: shipped)")
     p.add_argument(

@@ -21,7 +21,7 @@ from progress_monitor import MonitorConfig
 from progress_monitor.atomic import remove_stale_temps
 from spr_reference.eval.backends import run_jobs
 from spr_reference.eval.episode import EpisodeJob, episode_seed
-from spr_reference.eval.policies import PolicyUnavailableError, resolve_policy
+from spr_reference.eval.policies import PolicySpec, PolicyUnavailableError, resolve_policy
 from spr_reference.eval.resume import resumable_records
 from spr_reference.eval.suites import SuiteNotApplicable, expand_tasks, suite_setup, validate_suite
 
@@ -213,12 +213,24 @@ def plan_jobs(config: EvalConfig) -> list[EpisodeJob]:
                             log_dir=str(Path(config.out) / "logs"),
                             init_states=config.init_states,
                             monitor_config=_named_config(spec.monitor, config.monitor_configs),
-                            render_samples=config.render_samples,
+                            render_samples=_render_samples(config.render_samples, spec),
                         )
                     )
     # episode-major order: an interrupted run leaves every cell with the same first episodes
     jobs.sort(key=lambda j: j.episode)
     return jobs
+
+
+def _render_samples(asked: int | None, spec: PolicySpec) -> int | None:
+    """The frames' multisamples of a policy's episodes: ``asked`` (``--render-samples``) if given,
+    else those its checkpoint was trained on (``ModelConfig.render_samples``; ``None``: the scene's own).
+    """
+    if asked is not None or spec.checkpoint is None:
+        return asked
+    from spr_reference.model.checkpoint_files import checkpoint_model_config
+
+    trained = checkpoint_model_config(spec.checkpoint).get("render_samples")
+    return None if trained is None else int(trained)
 
 
 def _named_config(name: str | None, configs: Mapping[str, MonitorConfig]) -> tuple[str, str] | None:

@@ -32,6 +32,18 @@ class ModelConfig(BaseModel):
     channels: tuple[int, ...] = (32, 64, 96, 128)
     grid: int = Field(8, ge=2, le=16, description="image tokens per side")
     wrist_grid: int = Field(4, ge=1, le=16)
+    shared_encoder: bool = Field(
+        False,
+        description="the wrist camera goes through the policy camera's CNN body (its own token "
+        "projection and positions): about 0.4M parameters fewer than a CNN of its own",
+    )
+    render_samples: int | None = Field(
+        None,
+        ge=0,
+        le=16,
+        description="multisamples of the frames the model is trained on (None: the scene's own, 4); "
+        "`spr eval` renders this model's episodes the same way",
+    )
     d_model: int = Field(128, ge=16)
     layers: int = Field(4, ge=1, le=12)
     heads: int = Field(4, ge=1)
@@ -43,6 +55,8 @@ class ModelConfig(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> ModelConfig:
+        if self.shared_encoder and not self.wrist:
+            raise ValueError("shared_encoder needs wrist: true (it shares the CNN with the wrist camera)")
         if self.d_model % self.heads:
             raise ValueError(f"d_model ({self.d_model}) must be divisible by heads ({self.heads})")
         if self.max_answer_tokens < self.answer.max_length():

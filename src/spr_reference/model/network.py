@@ -66,6 +66,24 @@ class ConvEncoder(nn.Module):
         return self.proj(f.flatten(2).transpose(1, 2)) + self.pos
 
 
+class GridTokens(nn.Module):
+    """Tokens of another encoder's CNN features: pooled to ``grid x grid``, projected, positioned.
+
+    A wrist camera with ``ModelConfig.shared_encoder`` uses the policy camera's
+    :class:`ConvEncoder` body and one of these.
+    """
+
+    def __init__(self, channels: int, d_model: int, grid: int) -> None:
+        super().__init__()
+        self.grid = grid
+        self.proj = nn.Linear(channels, d_model)
+        self.pos = nn.Parameter(torch.randn(grid * grid, d_model) * 0.02)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        f = F.adaptive_avg_pool2d(features, self.grid)
+        return self.proj(f.flatten(2).transpose(1, 2)) + self.pos
+
+
 class KVCache:
     """Keys and values of every layer, for one decode: ``(B, heads, max_len, head_dim)`` each.
 
@@ -136,7 +154,14 @@ class SPRNet(nn.Module):
         self.config = c
         self.vocab_size = vocab_size
         self.image = ConvEncoder(c.channels, d, c.grid)
-        self.wrist = ConvEncoder(c.channels, d, c.wrist_grid) if c.wrist else None
+        self.wrist: ConvEncoder | GridTokens | None = None
+        if c.wrist:
+            own = not c.shared_encoder
+            self.wrist = (
+                ConvEncoder(c.channels, d, c.wrist_grid)
+                if own
+                else GridTokens(c.channels[-1], d, c.wrist_grid)
+            )
         self.embed = nn.Embedding(vocab_size, d)
         self.instr_pos = nn.Parameter(torch.randn(c.max_instruction_tokens, d) * 0.02)
         self.answer_pos = nn.Parameter(torch.randn(c.max_answer_tokens, d) * 0.02)
@@ -150,11 +175,18 @@ class SPRNet(nn.Module):
 
     def prefix(self, images: torch.Tensor, wrist: torch.Tensor | None, instr: torch.Tensor) -> torch.Tensor:
         """Prefix embeddings ``(B, P, d)`` of uint8 images ``(B, H, W, 3)`` and instruction ids ``(B, L)``."""
-        parts = [self.image(prepare_images(images, self.config.image_size)) + self.segment[0]]
-        if self.wrist is not None:
-            if wrist is None:
-                raise ValueError("this model needs a wrist image (ModelConfig.wrist is true)")
-            parts.append(self.wrist(prepare_images(wrist, self.config.image_size)) + self.segment[1])
+        size = self.config.image_size
+        if self.wrist is not None and wrist is None:
+            raise ValueError("this model needs a wrist image (ModelConfig.wrist is true)")
+        if isinstance(self.wrist, GridTokens):  # one CNN pass for both cameras
+            both = self.image.body(torch.cat([prepare_images(images, size), prepare_images(wrist, size)]))
+            own, theirs = both.split(images.shape[0])
+            tokens = self.image.proj(F.adaptive_avg_pool2d(own, self.image.grid).flatten(2).transpose(1, 2))
+            parts = [tokens + self.image.pos + self.segment[0], self.wrist(theirs) + self.segment[1]]
+        else:
+            parts = [self.image(prepare_images(images, size)) + self.segment[0]]
+            if self.wrist is not None:
+                parts.append(self.wrist(prepare_images(wrist, size)) + self.segment[1])
         li = instr.shape[1]
         parts.append(self.embed(instr) + self.instr_pos[:li] + self.segment[2])
         return torch.cat(parts, dim=1)
