@@ -100,9 +100,18 @@ def task_structure_from_bddl(text: str) -> TaskStructure | None:
 
 
 def episode_from_demo(
-    demo: Any, *, task: TaskStructure | None, source: str = "", task_name: str = ""
+    demo: Any,
+    *,
+    task: TaskStructure | None,
+    source: str = "",
+    task_name: str = "",
+    render_samples: int | None = None,
 ) -> DemoEpisode:
-    """An episode from a harness ``Demo`` (see the module docstring for the mapping)."""
+    """An episode from a harness ``Demo`` (see the module docstring for the mapping).
+
+    ``render_samples``: the multisamples the file's frames were rendered with (``spr collect
+    --render-samples``), kept in ``meta`` when set, so training can check them against the model's.
+    """
     from spr_reference.demos.recording import DEPTH_KEY, IMAGE_KEY, WRIST_KEY
 
     pixels = np.asarray(demo.obs["grip_pixel"], dtype=np.float64)
@@ -111,6 +120,8 @@ def episode_from_demo(
     meta = {"source": source, "task": task_name, "init_state": demo.init_state, "success": demo.success}
     if getattr(demo, "fault", None) is not None:  # a recovery demo (spr collect --faults)
         meta["fault"] = demo.fault
+    if render_samples is not None:  # frames without the scene's own multisampling
+        meta["render_samples"] = render_samples
     return DemoEpisode(
         demo_id=demo.name,
         instruction=demo.instruction,
@@ -135,11 +146,15 @@ def read_hdf5_episodes(path: str | os.PathLike[str], *, include_failed: bool = F
 
     demo_file = read_demos(path)
     task = task_structure_from_settings(demo_file.env_args)
+    config = demo_file.env_args.get("config")
+    samples = config.get("render_samples") if isinstance(config, dict) else None
     out = []
     groups = [("", demo_file.demos)] + ([("failed/", demo_file.failed)] if include_failed else [])
     for prefix, demos in groups:
         for demo in demos:
-            episode = episode_from_demo(demo, task=task, source=os.fspath(path), task_name=demo_file.task)
+            episode = episode_from_demo(
+                demo, task=task, source=os.fspath(path), task_name=demo_file.task, render_samples=samples
+            )
             if prefix:
                 episode = dataclasses.replace(episode, demo_id=prefix + demo.name)
             out.append(episode)

@@ -109,16 +109,19 @@ class ActionStats:
         )
 
 
-def check_sample(sample: Sample, *, depth_tokens: int, wrist: bool) -> None:
+def check_sample(
+    sample: Sample, *, depth_tokens: int, wrist: bool, render_samples: int | None = None
+) -> None:
     """Check that ``sample`` carries what a model with ``depth_tokens`` depth codes (and a wrist
-    camera, if ``wrist``) learns from.
+    camera, if ``wrist``) learns from, in frames rendered as the model's are (``render_samples``).
 
     A model without depth tokens ignores a sample's depth codes; a model with them needs exactly
-    ``depth_tokens`` codes in every sample's plan.
+    ``depth_tokens`` codes in every sample's plan. A sample's frames are rendered with
+    ``sample.meta["render_samples"]`` multisamples (absent: the scene's own, ``None``).
 
     Raises:
-        ValueError: the number of depth codes differs, or the wrist image is missing; the message
-            names the expected and the actual value.
+        ValueError: the number of depth codes differs, the wrist image is missing, or the frames'
+            multisamples differ; the message names the expected and the actual value.
     """
     if depth_tokens:
         actual = 0 if sample.plan.depth is None else len(sample.plan.depth)
@@ -132,6 +135,13 @@ def check_sample(sample: Sample, *, depth_tokens: int, wrist: bool) -> None:
         raise ValueError(
             "the model config has wrist: true but the sample has no wrist image "
             "(curate demos recorded with `spr collect --wrist`, without --no-wrist)"
+        )
+    recorded = sample.meta.get("render_samples")
+    if recorded != render_samples:
+        raise ValueError(
+            f"the model config has render_samples: {render_samples} (model.render_samples) but the "
+            f"sample's frames were rendered with {recorded} (`spr collect --render-samples`; None: the "
+            "scene's own); set model.render_samples to the demos' value"
         )
 
 

@@ -53,6 +53,9 @@ def samples_from_records(path: str | Path) -> Iterator[Sample]:
         plan = Plan(count=rec.plan.count, subtasks=rec.plan.subtasks, trajectory=rec.plan.trajectory,
                     depth=rec.plan.depth)  # fmt: skip
         wrist = getattr(rec, "wrist_image", None)
+        meta = {"demo": rec.demo, "frame": rec.frame, "kind": rec.kind}
+        if rec.meta.get("render_samples") is not None:  # frames without the scene's own multisampling
+            meta["render_samples"] = rec.meta["render_samples"]
         yield Sample(
             image=np.asarray(rec.image, dtype=np.uint8),
             wrist_image=None if wrist is None else np.asarray(wrist, dtype=np.uint8),
@@ -60,7 +63,7 @@ def samples_from_records(path: str | Path) -> Iterator[Sample]:
             plan=plan,
             actions=np.asarray(actions, dtype=np.float64),
             rewind=rec.kind == "rewind",
-            meta={"demo": rec.demo, "frame": rec.frame, "kind": rec.kind},
+            meta=meta,
         )
 
 

@@ -96,6 +96,7 @@ def encode_samples(
     *,
     wrist: bool = False,
     image_size: int | None = None,
+    render_samples: int | None = None,
 ) -> EncodedSet:
     """Encode samples for one variant (images resized once to ``image_size``).
 
@@ -106,7 +107,7 @@ def encode_samples(
     instructions, answers, slots, choices, rewind = [], [], [], [], []
     for n, s in enumerate(samples):
         try:
-            check_sample(s, depth_tokens=spec.depth_tokens, wrist=wrist)
+            check_sample(s, depth_tokens=spec.depth_tokens, wrist=wrist, render_samples=render_samples)
             plan = variant_plan(s.plan, variant, depth=spec.depth_tokens > 0)
             bins = None
             if spec.chunk:
@@ -309,6 +310,7 @@ def train(
         config.variant,
         wrist=model_config.wrist,
         image_size=model_config.image_size,
+        render_samples=model_config.render_samples,
     )
     n_val = int(len(data) * config.val_fraction)
     perm = torch.randperm(len(data), generator=torch.Generator().manual_seed(config.seed)).tolist()
