@@ -79,9 +79,15 @@ def _build(kind: str, setup: DemoSetup) -> tuple[Any, Any, str]:
     from spr_reference.sim import EnvConfig, make_env
 
     path = demo_checkpoint(setup.task)
-    wrist = kind == "checkpoint" and bool(checkpoint_model_config(path).get("wrist", False))
-    # same scene in every process; the wrist camera when the model reads it (as spr eval does)
-    env = make_env(setup.task, EnvConfig(image_size=setup.image_size, wrist=wrist))
+    model = checkpoint_model_config(path) if kind == "checkpoint" else {}
+    # same scene in every process; the wrist camera when the model reads it, its frames rendered as
+    # its training frames were (as spr eval does)
+    config = EnvConfig(
+        image_size=setup.image_size,
+        wrist=bool(model.get("wrist", False)),
+        render_samples=model.get("render_samples"),
+    )
+    env = make_env(setup.task, config)
     if kind == "expert":
         return (
             env,
