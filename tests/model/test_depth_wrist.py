@@ -85,6 +85,31 @@ def test_a_file_that_is_no_checkpoint_is_named(tmp_path: Path) -> None:
         checkpoint_model_config(bad)
 
 
+def test_the_model_config_is_read_once_per_file_version(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each episode asks for the config; the header is read again only when the file changed."""
+    import os
+
+    import torch
+    from safetensors.torch import save_file
+
+    path = tmp_path / "m.safetensors"
+    save_file({"w": torch.zeros(1)}, str(path), metadata={"config": '{"wrist": true}'})
+    opened: list[Path] = []
+    real_open = Path.open
+    monkeypatch.setattr(Path, "open", lambda self, *a, **k: opened.append(self) or real_open(self, *a, **k))
+    first = checkpoint_model_config(path)
+    first["wrist"] = False  # the caller's copy: the cache keeps what the file says
+    assert checkpoint_model_config(path) == {"wrist": True} and opened == [path]
+    save_file({"w": torch.zeros(2)}, str(path), metadata={"config": '{"wrist": false, "grid": 4}'})
+    os.utime(path, ns=(1, 1))  # another version of the file, even within the clock's resolution
+    assert checkpoint_model_config(path) == {"wrist": False, "grid": 4} and opened == [path, path]
+    path.unlink()
+    with pytest.raises(ValueError, match=re.escape(f"{str(path)!r} is not a checkpoint with a model config")):
+        checkpoint_model_config(path)
+
+
 NO_DEPTH = "(curate demos recorded with `spr collect --depth`)"
 NO_WRIST = "the model config has wrist: true but the sample has no wrist image"
 

@@ -34,7 +34,7 @@ def _nets(seed: int = 0) -> tuple[SPRNet, SPRNet]:
 
 def test_sharing_saves_exactly_the_wrist_cnn_body() -> None:
     shared, own = _nets()
-    assert isinstance(shared.wrist, GridTokens) and isinstance(own.wrist, ConvEncoder)
+    assert type(shared.wrist) is GridTokens and isinstance(own.wrist, ConvEncoder)
     body = sum(p.numel() for p in own.wrist.body.parameters())
     assert own.num_parameters() - shared.num_parameters() == body > 0
     assert not any(name.startswith("wrist.body") for name, _ in shared.named_parameters())

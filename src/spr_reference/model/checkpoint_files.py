@@ -11,6 +11,7 @@ Example:
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import os
@@ -22,6 +23,7 @@ __all__ = ["checkpoint_filename", "checkpoint_model_config", "file_sha256", "fin
 
 _MAX_HEADER = 16 * 1024 * 1024
 _HASHES: dict[tuple[str, int, int], str] = {}
+_CONFIGS: dict[tuple[str, int, int], dict[str, Any]] = {}
 
 
 def checkpoint_filename(task: str, variant: str = "full") -> str:
@@ -45,12 +47,23 @@ def find_checkpoint(folder: str | Path, task: str, variant: str = "full") -> Pat
 
 def checkpoint_model_config(path: str | Path) -> dict[str, Any]:
     """The model config stored in a checkpoint's metadata, read from the safetensors header alone
-    (no torch, no weights): e.g. whether the model needs the wrist camera.
+    (no torch, no weights): e.g. whether the model needs the wrist camera. Read once per path, size
+    and modification time; each call returns its own copy.
 
     Raises:
         ValueError: naming the file, when it is not a readable safetensors file with a config.
     """
     path = Path(path)
+    try:
+        key = _file_key(path)
+        if key not in _CONFIGS:
+            _CONFIGS[key] = _read_model_config(path)
+    except OSError as err:
+        raise ValueError(f"{str(path)!r} is not a checkpoint with a model config: {err}") from None
+    return copy.deepcopy(_CONFIGS[key])
+
+
+def _read_model_config(path: Path) -> dict[str, Any]:
     try:
         with path.open("rb") as f:
             (size,) = struct.unpack("<Q", f.read(8))
@@ -65,10 +78,15 @@ def checkpoint_model_config(path: str | Path) -> dict[str, Any]:
     return config
 
 
+def _file_key(path: str | Path) -> tuple[str, int, int]:
+    """What a cached read of ``path`` is valid for: its name, size and modification time."""
+    st = os.stat(path)
+    return str(path), st.st_size, st.st_mtime_ns
+
+
 def file_sha256(path: str | Path) -> str:
     """The sha256 of a file (cached per path, size and modification time)."""
-    st = os.stat(path)
-    key = (str(path), st.st_size, st.st_mtime_ns)
+    key = _file_key(path)
     if key not in _HASHES:
         digest = hashlib.sha256()
         with open(path, "rb") as f:

@@ -44,11 +44,36 @@ def prepare_images(images: torch.Tensor, size: int) -> torch.Tensor:
     return x
 
 
-class ConvEncoder(nn.Module):
-    """A small strided CNN: ``(B, 3, S, S)`` -> ``(B, grid * grid, d_model)`` tokens."""
+class GridTokens(nn.Module):
+    """Tokens of CNN features ``(B, C, h, w)``: pooled to ``grid x grid``, projected, positioned.
+
+    The head of every :class:`ConvEncoder`; on its own, the wrist camera's tokens of a model with
+    ``ModelConfig.shared_encoder`` (the policy camera's CNN body, its own grid, projection and positions).
+    """
+
+    def __init__(self, channels: int, d_model: int, grid: int) -> None:
+        super().__init__()
+        self._head(channels, d_model, grid)
+
+    def _head(self, channels: int, d_model: int, grid: int) -> None:
+        self.grid = grid
+        self.proj = nn.Linear(channels, d_model)
+        self.pos = nn.Parameter(torch.randn(grid * grid, d_model) * 0.02)
+
+    def tokens(self, features: torch.Tensor) -> torch.Tensor:
+        """``(B, grid * grid, d_model)`` tokens of ``features``."""
+        f = F.adaptive_avg_pool2d(features, self.grid)
+        return self.proj(f.flatten(2).transpose(1, 2)) + self.pos
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.tokens(features)
+
+
+class ConvEncoder(GridTokens):
+    """A small strided CNN ``body`` and its tokens: ``(B, 3, S, S)`` -> ``(B, grid * grid, d_model)``."""
 
     def __init__(self, channels: tuple[int, ...], d_model: int, grid: int) -> None:
-        super().__init__()
+        nn.Module.__init__(self)  # the body first: parameters keep their order (initialisation, state dict)
         layers: list[nn.Module] = []
         c_in = 3
         for i, c_out in enumerate(channels):
@@ -57,31 +82,10 @@ class ConvEncoder(nn.Module):
                 layers += [nn.Conv2d(c_out, c_out, 3, padding=1), nn.GroupNorm(8, c_out), nn.GELU()]
             c_in = c_out
         self.body = nn.Sequential(*layers)
-        self.grid = grid
-        self.proj = nn.Linear(c_in, d_model)
-        self.pos = nn.Parameter(torch.randn(grid * grid, d_model) * 0.02)
+        self._head(c_in, d_model, grid)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        f = F.adaptive_avg_pool2d(self.body(x), self.grid)
-        return self.proj(f.flatten(2).transpose(1, 2)) + self.pos
-
-
-class GridTokens(nn.Module):
-    """Tokens of another encoder's CNN features: pooled to ``grid x grid``, projected, positioned.
-
-    A wrist camera with ``ModelConfig.shared_encoder`` uses the policy camera's
-    :class:`ConvEncoder` body and one of these.
-    """
-
-    def __init__(self, channels: int, d_model: int, grid: int) -> None:
-        super().__init__()
-        self.grid = grid
-        self.proj = nn.Linear(channels, d_model)
-        self.pos = nn.Parameter(torch.randn(grid * grid, d_model) * 0.02)
-
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
-        f = F.adaptive_avg_pool2d(features, self.grid)
-        return self.proj(f.flatten(2).transpose(1, 2)) + self.pos
+        return self.tokens(self.body(x))
 
 
 class KVCache:
@@ -154,7 +158,7 @@ class SPRNet(nn.Module):
         self.config = c
         self.vocab_size = vocab_size
         self.image = ConvEncoder(c.channels, d, c.grid)
-        self.wrist: ConvEncoder | GridTokens | None = None
+        self.wrist: GridTokens | None = None  # a ConvEncoder of its own, or tokens of the shared body
         if c.wrist:
             own = not c.shared_encoder
             self.wrist = (
@@ -178,11 +182,10 @@ class SPRNet(nn.Module):
         size = self.config.image_size
         if self.wrist is not None and wrist is None:
             raise ValueError("this model needs a wrist image (ModelConfig.wrist is true)")
-        if isinstance(self.wrist, GridTokens):  # one CNN pass for both cameras
+        if self.wrist is not None and not isinstance(self.wrist, ConvEncoder):  # one CNN pass, both cameras
             both = self.image.body(torch.cat([prepare_images(images, size), prepare_images(wrist, size)]))
             own, theirs = both.split(images.shape[0])
-            tokens = self.image.proj(F.adaptive_avg_pool2d(own, self.image.grid).flatten(2).transpose(1, 2))
-            parts = [tokens + self.image.pos + self.segment[0], self.wrist(theirs) + self.segment[1]]
+            parts = [self.image.tokens(own) + self.segment[0], self.wrist.tokens(theirs) + self.segment[1]]
         else:
             parts = [self.image(prepare_images(images, size)) + self.segment[0]]
             if self.wrist is not None:
