@@ -39,7 +39,9 @@ def samples0_records(tmp_path_factory: pytest.TempPathFactory) -> Path:
         (None, "samples0", "the model config has render_samples: None (model.render_samples) but the "
          "sample's frames were rendered with 0"),
         (0, "plain", "the model config has render_samples: 0 (model.render_samples) but the sample's "
-         "frames were rendered with None"),
+         "frames were rendered with None (`spr collect --render-samples`; None: the scene's own); set "
+         "model.render_samples to the demos' value, or curate the demo file again (records curated by "
+         "an earlier version carry no value, whatever their frames)"),
         (4, "samples0", "has render_samples: 4 (model.render_samples) but the sample's frames were "
          "rendered with 0"),
     ],

@@ -142,6 +142,12 @@ def check_sample(
             f"the model config has render_samples: {render_samples} (model.render_samples) but the "
             f"sample's frames were rendered with {recorded} (`spr collect --render-samples`; None: the "
             "scene's own); set model.render_samples to the demos' value"
+            + (
+                ", or curate the demo file again (records curated by an earlier version carry no "
+                "value, whatever their frames)"
+                if recorded is None
+                else ""
+            )
         )
 
 
