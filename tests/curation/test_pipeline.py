@@ -138,3 +138,38 @@ def test_chunk_stays_in_the_record_without_text_actions() -> None:
         assert len(rec.actions) == 3 and all(len(row) == 7 for row in rec.actions)
     forward = [r for r in records if r.kind == "forward"]
     np.testing.assert_allclose(forward[0].actions, np.round(ep.actions[:3], 4))
+
+
+def _with_fault(episode: DemoEpisode, kind: str, step: int, **spec: int) -> DemoEpisode:
+    from dataclasses import replace
+
+    fault = {"kind": kind, "spec": {"kind": kind, **spec}, "object": "object 0", "step": step}
+    return replace(episode, meta={**episode.meta, "fault": fault})
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 1000), st.integers(0, 40), st.integers(1, 30))
+def test_no_forward_record_learns_the_actions_a_drop_forced(seed: int, step: int, duration: int) -> None:
+    """A drop fault forced the gripper open (the recorded command is not the expert's): every
+    forward record whose chunk holds one of those actions is left out, and only those."""
+    plain = synthetic_episode(seed, n_goals=2)
+    faulted = _with_fault(plain, "drop_object", step, duration=duration, delay=3)
+    before = CurationPipeline().curate(plain).records()
+    after = CurationPipeline().curate(faulted).records()
+    forced = set(range(step, step + duration))
+    touches = {
+        r.frame
+        for r in before
+        if r.kind == "forward" and forced & set(range(r.frame, r.frame + r.action_valid))
+    }
+    assert [r for r in before if r.frame not in touches or r.kind == "rewind"] == after
+    for r in after:
+        if r.kind == "forward":
+            assert not forced & set(range(r.frame, r.frame + r.action_valid))
+
+
+@pytest.mark.parametrize("kind", ["knock_object", "push_arm", "block_arm"])
+def test_faults_that_leave_the_commands_alone_keep_every_record(kind: str) -> None:
+    plain = synthetic_episode(3, n_goals=2)
+    faulted = _with_fault(plain, kind, 10, duration=20)
+    assert CurationPipeline().curate(faulted).records() == CurationPipeline().curate(plain).records()

@@ -85,6 +85,11 @@ def test_the_curated_count_rises_at_the_drop_until_the_regrasp(recovery: Path, d
     assert count[step - 1] == 1 and count[step] == 2  # dropped: the pick is ahead again
     assert {count[t] for t in range(step, pick.end + 1)} == {2}  # until the re-grasp closes
     assert count[pick.end + 1] == 1 and count[place.end + 1] == 0
+    # the recorded gripper commands the fault forced (open) are no record's labels
+    duration = demo.fault["spec"]["duration"]
+    assert (demo.actions[step : step + duration, 6] == -1).all()
+    forward = [r for r in curated.records() if r.kind == "forward"]
+    assert {r.frame for r in forward} == set(range(len(demo.actions))) - set(range(step - 7, step + duration))
 
 
 def test_fault_free_episodes_are_recorded_as_without_faults(tmp_path: Path) -> None:

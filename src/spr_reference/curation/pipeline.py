@@ -46,7 +46,31 @@ from spr_reference.curation.smoothing import (
 )
 from spr_reference.curation.track import ProjectedTrack, TrackSource
 
-__all__ = ["CuratedEpisode", "CurationPipeline", "CurationRecord", "default_smoother"]
+__all__ = ["CuratedEpisode", "CurationPipeline", "CurationRecord", "default_smoother", "forced_actions"]
+
+
+def forced_actions(meta: dict[str, Any]) -> range | None:
+    """The action indices a recovery demo's fault overrode: not the expert's commands.
+
+    ``spr collect --faults`` records the executed actions, and a ``drop_object`` fault forces the
+    gripper open for ``duration`` steps from the step it fired (``meta["fault"]``: its ``step``
+    and ``spec``), whatever the expert commanded. Other faults (a knock, a push, a blocked arm)
+    move the world or the arm, not the recorded commands: ``None``, as for a demo without a fault.
+
+    Example:
+        >>> forced_actions({"fault": {"step": 40, "spec": {"kind": "drop_object", "duration": 25}}})
+        range(40, 65)
+        >>> forced_actions({"fault": {"step": 10, "spec": {"kind": "knock_object"}}}) is None
+        True
+    """
+    fault = meta.get("fault")
+    if not isinstance(fault, dict) or fault.get("step") is None:
+        return None
+    spec = fault.get("spec") or {}
+    if spec.get("kind") != "drop_object":
+        return None
+    start = int(fault["step"])
+    return range(start, start + int(spec["duration"]))
 
 
 def default_smoother() -> TrackSmoother:
@@ -87,7 +111,9 @@ class CuratedEpisode:
 
     ``depth_codes`` is ``(T, G * G)`` (the depth codes of every source frame) when the episode has
     depth maps and the pipeline quantises them, else ``None``; each record's plan carries the codes
-    of its own frame (a rewind record, those of the frame it shows).
+    of its own frame (a rewind record, those of the frame it shows). ``forced`` holds the actions
+    a fault overrode (:func:`forced_actions`): no forward record's action chunk contains one, so a
+    model never learns a fault's command as the expert's.
     """
 
     episode: DemoEpisode
@@ -98,10 +124,14 @@ class CuratedEpisode:
     rewind: FrameLabels | None
     rewind_instruction: str
     depth_codes: NDArray[np.int64] | None = None
+    forced: range | None = None
 
     def records(self) -> list[CurationRecord]:
-        """Forward then rewind records, each with its text and plan."""
+        """Forward then rewind records, each with its text and plan (forward: without the frames
+        whose action chunk holds a forced action)."""
         out = self._records(self.forward, "forward", self.episode.instruction)
+        if (forced := self.forced) is not None:
+            out = [r for r in out if not (r.frame < forced.stop and r.frame + r.action_valid > forced.start)]
         if self.rewind is not None:
             out += self._records(self.rewind, "rewind", self.rewind_instruction)
         return out
@@ -221,7 +251,8 @@ class CurationPipeline:
                 codes = self.depth.codes(episode.depth)
             except ValueError as err:
                 raise CurationError(f"depth codes: {err}", demo=demo) from None
-        return CuratedEpisode(episode, segments, track, points, forward, rewind, instruction, codes)
+        forced = forced_actions(episode.meta)
+        return CuratedEpisode(episode, segments, track, points, forward, rewind, instruction, codes, forced)
 
     def describe(self) -> dict[str, Any]:
         """A JSON-ready description of the settings (recorded in the output manifest)."""
