@@ -21,11 +21,11 @@ The scenario (task, initial state, fault timing) was chosen to show a rewind tha
 report says so, and points to the measured tables of ``docs/results.md``, where the monitor does
 not always help.
 
-``--task libero_object/5`` runs the LIBERO-Object scenario instead: the shipped LIBERO-Object
-checkpoint (wrist camera) on held-out initial state 40, the tomato sauce dropped 3 steps after
+``--task libero_object/2`` runs the LIBERO-Object scenario instead: the shipped LIBERO-Object
+checkpoint (wrist camera) on held-out initial state 41, the salad dressing dropped 3 steps after
 the grasp; the count rises back, the rewind runs and the policy grasps again and succeeds, while
 the same episode without the monitor fails. Any other ``libero_object/N`` runs the same drop on
-state 40, a scenario nobody chose (the report says so). The scenarios are in
+state 41, a scenario nobody chose (the report says so). The scenarios are in
 :mod:`spr_reference.demo_scenarios`.
 
 ``--monitor-config CFG`` runs any :class:`~progress_monitor.MonitorConfig` instead of the
@@ -35,7 +35,7 @@ or ``preset:NAME``.
 Example::
 
     spr demo --out demo_out
-    spr demo --task libero_object/5 --out demo_libero
+    spr demo --task libero_object/2 --out demo_libero
     spr demo --out demo_cal --monitor-config cfg.json
 """
 
@@ -341,7 +341,8 @@ def add_demo_parser(commands: Any) -> argparse.ArgumentParser:
         "--task",
         default=None,
         help=f"the scenario: lift (default) or {LIBERO_OBJECT_DEMO.task} (the chosen LIBERO-Object "
-        "one; any libero_object/N runs the same drop on initial state 40, not chosen)",
+        f"one; any libero_object/N runs the same drop on initial state {LIBERO_OBJECT_DEMO.init_state}, "
+        "not chosen)",
     )
     p.add_argument(
         "--monitor-config",

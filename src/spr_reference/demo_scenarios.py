@@ -8,10 +8,10 @@ task                 scenario
 ===================  ==========================================================================
 ``lift``             the shipped ``lift`` checkpoint, initial state 0, the cube dropped 3 steps
                      after the grasp (:data:`CHECKPOINT_DEMO`)
-``libero_object/5``  the shipped LIBERO-Object checkpoint, held-out initial state 40, the tomato
-                     sauce dropped 3 steps after the grasp, as episode 40 of ``spr eval --suite
+``libero_object/2``  the shipped LIBERO-Object checkpoint, held-out initial state 41, the salad
+                     dressing dropped 3 steps after the grasp, as episode 41 of ``spr eval --suite
                      drop`` (:data:`LIBERO_OBJECT_DEMO`)
-``libero_object/N``  any other LIBERO-Object task: the same drop on initial state 40 with the
+``libero_object/N``  any other LIBERO-Object task: the same drop on initial state 41 with the
                      evaluation's seed, *not* a chosen scenario (the report says so)
 ===================  ==========================================================================
 
@@ -19,9 +19,9 @@ Without a checkpoint (or ``--policy expert``) the scripted expert plays :data:`E
 (``stack``), or the asked task's scenario when ``--task`` is given.
 
 Example:
-    >>> demo_setup("libero_object/5").init_state, demo_setup("libero_object/5").chosen
-    (40, True)
-    >>> demo_setup("libero_object/2").chosen
+    >>> demo_setup("libero_object/2").init_state, demo_setup("libero_object/2").chosen
+    (41, True)
+    >>> demo_setup("libero_object/5").chosen
     False
 """
 
@@ -101,16 +101,16 @@ EXPERT_DEMO: Final = DemoSetup(
 """The scenario with the scripted expert (used when no checkpoint ships, or ``--policy expert``)."""
 
 LIBERO_OBJECT_DEMO: Final = DemoSetup(
-    "libero_object/5",
-    40,
+    "libero_object/2",
+    41,
     280,
     "grasped",
     3,
     25,
-    "the gripper opens 3 steps after the grasp: the tomato sauce drops back while being lifted",
-    seed=582864927,  # episode_seed(0, "libero_object/5", "drop", 40): episode 40 of spr eval --suite drop
+    "the gripper opens 3 steps after the grasp: the salad dressing drops back while being lifted",
+    seed=1070588378,  # episode_seed(0, "libero_object/2", "drop", 41): episode 41 of spr eval --suite drop
 )
-"""The LIBERO-Object scenario: held-out initial state 40 of ``libero_object/5`` (the tomato sauce
+"""The LIBERO-Object scenario: held-out initial state 41 of ``libero_object/2`` (the salad dressing
 in the basket), the drop of ``spr eval --suite drop`` and its seed; 280 steps (LIBERO's limit)."""
 
 DEMOS: Final[dict[str, DemoSetup]] = {s.task: s for s in (CHECKPOINT_DEMO, LIBERO_OBJECT_DEMO)}
@@ -118,7 +118,8 @@ DEMOS: Final[dict[str, DemoSetup]] = {s.task: s for s in (CHECKPOINT_DEMO, LIBER
 
 
 def demo_setup(task: str) -> DemoSetup:
-    """The scenario of ``task``: a chosen one (:data:`DEMOS`), else the evaluation's drop episode 40.
+    """The scenario of ``task``: a chosen one (:data:`DEMOS`), else the evaluation's drop episode on
+    the same initial state.
 
     Raises:
         ValueError: ``task`` is neither a chosen scenario's task nor ``libero_object/<index>``

@@ -46,9 +46,9 @@ def test_libero_object_demo_rescues_the_drop_that_fails_without_the_monitor(tmp_
     pytest.importorskip("torch")
     from spr_reference.demo import run_demo
 
-    report = run_demo(tmp_path, task="libero_object/5", every=8)
+    report = run_demo(tmp_path, task="libero_object/2", every=8)
     run = report["with_monitor"]
-    assert (report["task"], report["init_state"], report["chosen"]) == ("libero_object/5", 40, True)
+    assert (report["task"], report["init_state"], report["chosen"]) == ("libero_object/2", 41, True)
     assert report["policy"] == "the shipped SPR checkpoint libero_object.safetensors"
     assert any("fault drop_object fired" in e for e in run["events"])
     assert any("count_regression fired" in e for e in run["events"])
@@ -63,15 +63,15 @@ def test_the_demo_scenarios_by_task() -> None:
     from spr_reference.eval.episode import episode_seed
 
     assert demo_setup("lift") is CHECKPOINT_DEMO
-    assert demo_setup("libero_object/5") is LIBERO_OBJECT_DEMO
-    # the chosen LIBERO-Object scenario is episode 40 of `spr eval --suite drop`: same state, seed, limit
-    assert LIBERO_OBJECT_DEMO.seed == episode_seed(0, "libero_object/5", "drop", 40)
-    assert (LIBERO_OBJECT_DEMO.init_state, LIBERO_OBJECT_DEMO.max_steps) == (40, 280)
+    assert demo_setup("libero_object/2") is LIBERO_OBJECT_DEMO
+    # the chosen LIBERO-Object scenario is episode 41 of `spr eval --suite drop`: same state, seed, limit
+    assert LIBERO_OBJECT_DEMO.seed == episode_seed(0, "libero_object/2", "drop", 41)
+    assert (LIBERO_OBJECT_DEMO.init_state, LIBERO_OBJECT_DEMO.max_steps) == (41, 280)
     assert (LIBERO_OBJECT_DEMO.trigger, LIBERO_OBJECT_DEMO.delay, LIBERO_OBJECT_DEMO.duration) == (
         "grasped", 3, 25)  # fmt: skip
-    other = demo_setup("libero_object/2")
-    assert (other.task, other.init_state, other.chosen) == ("libero_object/2", 40, False)
-    assert other.seed == episode_seed(0, "libero_object/2", "drop", 40)
+    other = demo_setup("libero_object/5")
+    assert (other.task, other.init_state, other.chosen) == ("libero_object/5", 41, False)
+    assert other.seed == episode_seed(0, "libero_object/5", "drop", 41)
     assert other.monitor_config == "preset:paper"
 
 
@@ -79,7 +79,7 @@ def test_the_demo_scenarios_by_task() -> None:
 def test_demo_refuses_an_unknown_task_before_running(
     task: str, caplog: pytest.LogCaptureFixture, tmp_path: Path
 ) -> None:
-    message = f"--task {task!r}: a demo runs on libero_object/5, lift or libero_object/<index>"
+    message = f"--task {task!r}: a demo runs on libero_object/2, lift or libero_object/<index>"
     assert main(["demo", "--task", task, "--out", str(tmp_path / "d")]) == 2
     assert message in caplog.text
     assert not (tmp_path / "d").exists()
