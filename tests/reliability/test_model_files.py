@@ -77,12 +77,16 @@ def shipped() -> tuple[dict[str, object], dict[str, str]]:
         return {k: f.get_tensor(k) for k in f.keys()}, dict(f.metadata())  # noqa: SIM118
 
 
-def test_item10_the_shipped_checkpoints_load_without_a_hash() -> None:
+def test_item10_the_shipped_checkpoints_load_with_and_without_a_hash() -> None:
+    """Files exported before the weights' hash was stored still load; newer ones carry it, checked."""
     assert len(SHIPPED) == 7
+    hashed = set()
     for path in SHIPPED:
         with safe_open(str(path), framework="pt") as f:
-            assert "sha256" not in (f.metadata() or {})
+            if "sha256" in (f.metadata() or {}):
+                hashed.add(path.name)
         assert load_checkpoint(path).net.num_parameters() > 0
+    assert hashed == {"libero_object.safetensors"}  # the LIBERO-Object model, exported 2026-12-15
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf")])
