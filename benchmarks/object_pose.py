@@ -42,19 +42,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--after", type=int, default=35, help="steps after the first fault")
     args = p.parse_args(argv)
 
-    import spr_reference.eval.failure_modes as failure_modes
     from spr_reference.eval.episode import EpisodeJob, run_job
 
     poses: list[tuple[float, Any]] = []
 
-    class PoseTracker(failure_modes.GraspTracker):
-        def __call__(self, env: Any, observation: Any, action: Any) -> None:
-            super().__call__(env, observation, action)
-            if self._obj is not None:
-                pose = env.object_pose(self._obj)
-                poses.append((_tilt(pose.quat), np.array(pose.pos)))
+    def read_pose(env: Any, observation: Any, action: Any) -> None:
+        """After the reset and each step: the task's first object's tilt and position."""
+        if env.goals:
+            pose = env.object_pose(env.goals[0].obj)
+            poses.append((_tilt(pose.quat), np.array(pose.pos)))
 
-    failure_modes.GraspTracker = PoseTracker  # type: ignore[misc]  # run_job imports it at call time
     rows = [json.loads(line) for line in (args.results / "episodes.jsonl").open()]
     chosen = [
         r
@@ -71,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
             **{k: row[k] for k in fields if k in row and k != "monitor_config"}
             | {"log_dir": "/tmp/object_pose_logs"}
         )
-        out = run_job(job)
+        out = run_job(job, hooks=[read_pose])
         at = (out["faults"][0][1] if out["faults"] else 0) + args.after
         tilt, pos = poses[min(at, len(poses) - 1)]
         moved = 100 * float(np.linalg.norm(pos[:2] - poses[0][1][:2]))

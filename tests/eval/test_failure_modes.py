@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -97,9 +98,17 @@ def test_an_evaluated_lift_episode_records_the_grasp_and_its_mode(tmp_path: Path
                         out=tmp_path, max_steps=200, image_size=64, backend="serial",
                         progress=False)  # fmt: skip
     (job,) = plan_jobs(config)
-    record = run_job(job)
+    heights: list[float] = []
+
+    def read_height(env: Any, observation: Any, action: Any) -> None:
+        heights.append(float(env.object_pose("cube").pos[2]))
+
+    record = run_job(job, hooks=[read_height])
     assert record["status"] == "ok", record.get("error")
     assert record["success"] and record["failure_mode"] == "success"
+    assert len(heights) == record["steps"] + 1  # after the reset and after every step
+    assert max(heights) - heights[0] == pytest.approx(record["grasp"]["max_lift"], abs=1e-3)
+    assert run_job(job)["steps"] == record["steps"]  # a reading hook leaves the episode as it was
     grasp = record["grasp"]
     assert grasp["obj"] and grasp["first_grasp"] is not None and grasp["first_grasp"] <= record["steps"]
     assert grasp["max_lift"] > LIFT_M and grasp["held_at_end"]

@@ -16,11 +16,15 @@ import time
 import traceback
 import zlib
 from collections import Counter, OrderedDict
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 from spr_reference.model.checkpoint_files import checkpoint_model_config, file_sha256
+
+if TYPE_CHECKING:
+    from spr_reference.loop.runner import StepHook
 
 __all__ = ["EpisodeJob", "episode_seed", "run_job", "write_episode_log"]
 
@@ -164,8 +168,13 @@ def write_episode_log(
     return path
 
 
-def run_job(job: EpisodeJob) -> dict[str, Any]:
-    """Run one episode; never raises for an episode failure (returns a ``crashed`` record instead)."""
+def run_job(job: EpisodeJob, *, hooks: Sequence[StepHook] = ()) -> dict[str, Any]:
+    """Run one episode; never raises for an episode failure (returns a ``crashed`` record instead).
+
+    ``hooks`` are extra runner hooks (see :func:`spr_reference.loop.run_episode`), called after
+    the grasp tracker, e.g. to read the simulator during a re-run (``benchmarks/object_pose.py``);
+    they must only read, so the episode stays the one recorded.
+    """
     os.environ.setdefault("MUJOCO_GL", "egl")
     fields = {k: v for k, v in asdict(job).items() if k != "monitor_config"}
     named_config = None  # recorded even for a crash, so a resume can compare it (None: no named config)
@@ -227,7 +236,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
             render=spec.kind != "expert",
             faults=setup.faults,
             seed=job.seed,
-            hooks=[tracker],
+            hooks=[tracker, *hooks],
         )
         grasp = tracker.trace()
         rewind_steps = [q.step for q in result.queries if getattr(q.decision, "rewind_started", False)]
