@@ -42,7 +42,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--after", type=int, default=35, help="steps after the first fault")
     args = p.parse_args(argv)
 
-    from spr_reference.eval.episode import EpisodeJob, run_job
+    from verify_results import job_from_record  # benchmarks/, beside this script
+
+    from spr_reference.eval.episode import run_job
 
     poses: list[tuple[float, Any]] = []
 
@@ -61,13 +63,9 @@ def main(argv: list[str] | None = None) -> int:
         and (args.fault is None or (r["faults"] and r["faults"][0][0] == args.fault))
         and (args.outcome is None or r["success"] == (args.outcome == "success"))
     ][: args.limit]
-    fields = set(EpisodeJob.__dataclass_fields__)
     for row in chosen:
         poses.clear()
-        job = EpisodeJob(
-            **{k: row[k] for k in fields if k in row and k != "monitor_config"}
-            | {"log_dir": "/tmp/object_pose_logs"}
-        )
+        job = job_from_record(row, "/tmp/object_pose_logs")
         out = run_job(job, hooks=[read_pose])
         at = (out["faults"][0][1] if out["faults"] else 0) + args.after
         tilt, pos = poses[min(at, len(poses) - 1)]
