@@ -7,6 +7,9 @@ Run::
     MUJOCO_GL=egl python benchmarks/recipe.py libero_object --faults drop-lifted,drop,knock --fault-every 3
     MUJOCO_GL=egl python benchmarks/recipe.py libero_object --demos 55,30,55,30,55,30,30,55,30,55 \
         --config src/spr_reference/model/configs/libero_object_fast.json --out runs/recipe-fast
+    MUJOCO_GL=egl python benchmarks/recipe.py libero_object --demos 55,30,55,30,55,30,30,55,30,55 \
+        --config src/spr_reference/model/configs/libero_object_fast.json --out runs/recipe-fast \
+        --variant baseline
 
 Stages (each skipped when its output is complete, so rerunning the same command resumes):
 
@@ -21,10 +24,13 @@ Stages (each skipped when its output is complete, so rerunning the same command 
    demo; a rerun refuses demo files collected with other fault or multisample settings (give
    another ``--out``).
 2. ``curate``: ``spr curate`` per chunk (resumes by itself).
-3. ``train``: ``spr train`` on every task's records (resumes from its latest checkpoint).
-4. ``export``: the float16 checkpoint ``<out>/checkpoints/<suite>.safetensors``.
+3. ``train``: ``spr train`` on every task's records (resumes from its latest checkpoint), in
+   ``<out>/train`` (``<out>/train-<variant>`` for another ``--variant``: an ablation trained on
+   the same demos and records, which a second command with the same ``--out`` reuses).
+4. ``export``: the float16 checkpoint ``<out>/checkpoints/<suite>[-<variant>].safetensors``.
 5. ``eval``: ``spr eval`` on the 50 fixed initial states of every task (held out: no demo comes
-   from them), without the monitor (resumes by itself).
+   from them), without the monitor (resumes by itself): policy ``spr+no-monitor``, or
+   ``baseline`` / ``no-rewind`` for those variants, in ``<out>/eval[-<variant>]``.
 
 Throughput: two collectors (one core each, ``LP_NUM_THREADS=1``) record about 2 demos/min of
 LIBERO-Object with the wrist camera on this 2-core machine when nothing else runs.
@@ -47,6 +53,8 @@ SUITES = {
     "stack": ["stack"],
 }
 CONFIGS = Path(__file__).resolve().parent.parent / "src" / "spr_reference" / "model" / "configs"
+EVAL_POLICIES = {"full": "spr+no-monitor", "baseline": "baseline", "no_rewind": "no-rewind"}
+"""Variant -> the ``spr eval`` policy that plays its checkpoint without the monitor."""
 
 
 def _spr(*args: str) -> list[str]:
@@ -231,6 +239,12 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=50, help="evaluation states per task (default 50)")
     parser.add_argument("--workers", type=int, default=2, help="evaluation workers (default 2)")
     parser.add_argument(
+        "--variant",
+        choices=sorted(EVAL_POLICIES),
+        default="full",
+        help="model variant (default full; baseline, no_rewind: the ablations, same demos)",
+    )
+    parser.add_argument(
         "--stop-after", choices=("collect", "curate", "train", "export", "eval"), default="eval"
     )
     args = parser.parse_args()
@@ -249,21 +263,26 @@ def main() -> None:
     folders = curate(tasks, out, args)
     if args.stop_after == "curate":
         return
-    _run(_spr("train", "--data", *map(str, folders), "--config", str(config), "--out", str(work / "train")))
+    suffix = "" if args.variant == "full" else f"-{args.variant}"
+    train = work / f"train{suffix}"
+    _run(_spr("train", "--data", *map(str, folders), "--config", str(config), "--variant", args.variant,
+              "--out", str(train)))  # fmt: skip
     if args.stop_after == "train":
         return
-    exported = work / "checkpoints" / f"{args.suite}.safetensors"
+    from spr_reference.model.checkpoint_files import checkpoint_filename
+
+    exported = work / "checkpoints" / checkpoint_filename(args.suite, args.variant)
     if not exported.is_file():
         from spr_reference.model import export_checkpoint
 
         exported.parent.mkdir(parents=True, exist_ok=True)
-        export_checkpoint(work / "train" / "model.safetensors", exported)
+        export_checkpoint(train / "model.safetensors", exported)
         _log(f"exported {exported}")
     if args.stop_after == "export":
         return
-    _run(_spr("eval", "--tasks", args.suite, "--suite", "nominal", "--policies", "spr+no-monitor",
+    _run(_spr("eval", "--tasks", args.suite, "--suite", "nominal", "--policies", EVAL_POLICIES[args.variant],
               "--episodes", str(args.episodes), "--workers", str(args.workers), "--checkpoints",
-              str(exported.parent), "--out", str(work / "eval"), "--quiet"))  # fmt: skip
+              str(exported.parent), "--out", str(work / f"eval{suffix}"), "--quiet"))  # fmt: skip
 
 
 if __name__ == "__main__":

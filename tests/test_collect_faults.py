@@ -317,3 +317,56 @@ def test_recipe_orders_chunks_task_by_task_and_names_bad_counts(recipe: types.Mo
     ):
         with pytest.raises(SystemExit, match=re.escape(shown)):
             recipe.demo_chunks(["a", "b"], _args(demos=bad))
+
+
+@pytest.mark.parametrize(
+    ("variant", "train_dir", "checkpoint", "policy", "eval_dir"),
+    [
+        ("full", "train", "libero_object.safetensors", "spr+no-monitor", "eval"),
+        ("baseline", "train-baseline", "libero_object-baseline.safetensors", "baseline", "eval-baseline"),
+        (
+            "no_rewind",
+            "train-no_rewind",
+            "libero_object-no_rewind.safetensors",
+            "no-rewind",
+            "eval-no_rewind",
+        ),
+    ],
+)
+def test_recipe_trains_exports_and_evaluates_the_variant_it_is_given(
+    recipe: types.ModuleType,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    variant: str,
+    train_dir: str,
+    checkpoint: str,
+    policy: str,
+    eval_dir: str,
+) -> None:
+    import spr_reference.model as model
+
+    ran: list[list[str]] = []
+    exported: list[tuple[Path, Path]] = []
+    records = [tmp_path / "records" / "libero_object_0_c0"]
+    monkeypatch.setattr(recipe, "collect", lambda tasks, out, args: None)
+    monkeypatch.setattr(recipe, "curate", lambda tasks, out, args: records)
+    monkeypatch.setattr(recipe, "_run", ran.append)
+    monkeypatch.setattr(model, "export_checkpoint", lambda src, dst: exported.append((Path(src), Path(dst))))
+    argv = ["recipe.py", "libero_object", "--out", str(tmp_path), "--variant", variant]
+    monkeypatch.setattr(recipe.sys, "argv", argv)
+    recipe.main()
+    train, evaluate = ran
+    assert train[train.index("--variant") + 1] == variant
+    assert train[train.index("--out") + 1] == str(tmp_path / train_dir)
+    assert exported == [(tmp_path / train_dir / "model.safetensors", tmp_path / "checkpoints" / checkpoint)]
+    assert evaluate[evaluate.index("--policies") + 1] == policy
+    assert evaluate[evaluate.index("--out") + 1] == str(tmp_path / eval_dir)
+    assert evaluate[evaluate.index("--checkpoints") + 1] == str(tmp_path / "checkpoints")
+
+
+def test_recipe_refuses_a_variant_no_policy_plays(
+    recipe: types.ModuleType, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(recipe.sys, "argv", ["recipe.py", "libero_object", "--variant", "no_semantics"])
+    with pytest.raises(SystemExit):
+        recipe.main()
