@@ -3,7 +3,7 @@
 Run::
 
     MUJOCO_GL=egl python benchmarks/verify_results.py benchmarks/results/lift --sample 20 --seed 0
-    MUJOCO_GL=egl python benchmarks/verify_results.py benchmarks/results/libero_object/held   # every row
+    MUJOCO_GL=egl python benchmarks/verify_results.py benchmarks/results/libero_object_fast_held  # every row
     # the failures of one policy, re-run: do they reproduce, and how did each fail (failure modes)
     MUJOCO_GL=egl python benchmarks/verify_results.py DIR --policy spr+no-monitor --suite nominal --failed
 
