@@ -86,7 +86,8 @@ def test_item10_the_shipped_checkpoints_load_with_and_without_a_hash() -> None:
             if "sha256" in (f.metadata() or {}):
                 hashed.add(path.name)
         assert load_checkpoint(path).net.num_parameters() > 0
-    assert hashed == {"libero_object.safetensors"}  # the LIBERO-Object model, exported 2026-12-15
+    # the LIBERO-Object model and its baseline, exported 2026-12-15
+    assert hashed == {"libero_object.safetensors", "libero_object-baseline.safetensors"}
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf")])
@@ -98,7 +99,8 @@ def test_item10_non_finite_weights_are_refused(
     bad["answer_pos"] = bad["answer_pos"].clone()
     bad["answer_pos"][3, 5] = value
     path = tmp_path / "bad.safetensors"
-    save_file(bad, str(path), metadata=metadata)
+    unhashed = {k: v for k, v in metadata.items() if k != "sha256"}  # a file from before the hash
+    save_file(bad, str(path), metadata=unhashed)
     with pytest.raises(CheckpointError, match=re.escape("tensor 'answer_pos' holds NaN or infinite values")):
         load_checkpoint(path)
 
