@@ -4,7 +4,7 @@ Policy images are 128 px by default, so that the output chains into ``spr curate
 ``spr train``::
 
     spr collect --task libero_object/0 --episodes 50 --out demos.hdf5 [--image-size 128] [--depth] [--wrist]
-                [--faults drop-lifted,drop,knock --fault-every 3]
+                [--faults drop-lifted,drop,knock --fault-every 3] [--suite robot-init]
 
 Episodes start from fresh states of the task's placement sampler by default (never the
 benchmark's fixed evaluation states); failed episodes are dropped unless ``--keep-failed``.
@@ -16,6 +16,12 @@ the kinds taken in turn (:class:`~spr_reference.conditions.fault_kinds.FaultSche
 random draws (a knock's direction) are seeded by ``n``. The expert re-plans from the world state,
 so a kept demo shows the recovery; it records the fault in its ``fault`` attribute
 (:mod:`spr_reference.demos.format`).
+
+Perturbed demos (``--suite``): every episode runs under one of ``spr eval``'s perturbation suites
+(:mod:`spr_reference.eval.suites`: ``robot-init``, ``layout``, ``texture``, ``language``...), seeded
+by the episode's number ``n`` as above, so demos can cover the conditions a model is later tested
+on. The expert reads the simulator's state, so it succeeds under all of them. The suite is recorded
+in the file's settings (``suite``), and a paraphrase is each demo's ``instruction``.
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from spr_reference.eval.suites import SUITES
+
 if TYPE_CHECKING:
     from spr_reference.conditions.fault_kinds import FaultSchedule
     from spr_reference.conditions.faults import FaultSpec
@@ -33,7 +41,10 @@ if TYPE_CHECKING:
     from spr_reference.loop import EpisodeResult
     from spr_reference.sim.env import SimEnv
 
-__all__ = ["add_collect_parser", "fault_schedule"]
+__all__ = ["COLLECT_SUITES", "add_collect_parser", "fault_schedule"]
+
+COLLECT_SUITES = tuple(name for name in SUITES if name not in ("nominal", "faults", "drop"))
+"""The ``spr eval`` suites ``spr collect --suite`` can record demos under (faults: ``--faults``)."""
 
 _log = logging.getLogger("spr")
 
@@ -132,6 +143,13 @@ def _run(
     return result, _fault_record(kind, spec, track.obj, result.faults, track.positions)
 
 
+def _suite_perturbations(suite: str, task: str, number: int) -> Any:
+    """The perturbations of episode number ``number`` under ``suite``, seeded by ``number``."""
+    from spr_reference.eval.suites import suite_setup
+
+    return suite_setup(suite, task, episode=number, seed=number).perturbations
+
+
 def _collect(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -163,6 +181,9 @@ def _collect(args: argparse.Namespace) -> int:
     except ValueError as err:
         _log.error("--render-samples: %s", err)
         return 2
+    if args.suite is not None and args.suite not in COLLECT_SUITES:
+        _log.error("--suite must be one of %s, actual value: %r", ", ".join(COLLECT_SUITES), args.suite)
+        return 2
     config = EnvConfig(image_size=args.image_size or 128, render_samples=args.render_samples)
     env = make_env(args.task, config)
     expert = ScriptedExpert(env, ExpertConfig(chunk_size=args.chunk))
@@ -177,13 +198,18 @@ def _collect(args: argparse.Namespace) -> int:
     }
     if schedule is not None:
         settings["faults"] = schedule.settings()
+    if args.suite is not None:
+        settings["suite"] = args.suite
     with DemoWriter(args.out, task=env.task.name, instruction=env.instruction, env_args=settings) as writer:
         bar = tqdm(range(args.episodes), desc=f"collect {env.task.name}", unit="ep", disable=args.quiet)
         for episode in bar:
             seed = args.start_state + episode if args.init_states == "random" else None
             state = -1 if seed is not None else (args.start_state + episode) % n_states
             start = env.sample_init_state(seed) if seed is not None else state
-            result, fault = _run(env, expert, recorder, start, args.start_state + episode, schedule, args)
+            number = args.start_state + episode
+            if args.suite is not None:
+                env.set_perturbations(_suite_perturbations(args.suite, env.task.name, number))
+            result, fault = _run(env, expert, recorder, start, number, schedule, args)
             states, actions, obs = recorder.arrays()
             if result.success:
                 kept += 1
@@ -285,6 +311,13 @@ def add_collect_parser(commands: Any) -> argparse.ArgumentParser:
         metavar="K",
         help="with --faults: episode number n (--start-state + index) gets a fault when n %% K == 0 "
         "(default 1: every episode)",
+    )
+    collect.add_argument(
+        "--suite",
+        default=None,
+        metavar="NAME",
+        help="perturbed demos: run every episode under this `spr eval` suite, seeded by the episode's "
+        f"number ({', '.join(COLLECT_SUITES)})",
     )
     collect.add_argument("--quiet", action="store_true", help="no progress bar")
     collect.set_defaults(handler=_collect)
