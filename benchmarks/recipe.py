@@ -21,7 +21,9 @@ Stages (each skipped when its output is complete, so rerunning the same command 
    rendered with the training config's ``model.render_samples`` (``spr collect
    --render-samples``). ``--faults KINDS --fault-every K``
    (passed to ``spr collect``, checked before anything runs) makes every K-th episode a recovery
-   demo; a rerun refuses demo files collected with other fault or multisample settings (give
+   demo; ``--demo-suite NAME`` (passed as ``spr collect --suite``: one of ``spr eval``'s
+   perturbation suites, ``robot-init``, ``layout``...) records every demo under that suite. A
+   rerun refuses demo files collected with other fault, suite or multisample settings (give
    another ``--out``).
 2. ``curate``: ``spr curate`` per chunk (resumes by itself).
 3. ``train``: ``spr train`` on every task's records (resumes from its latest checkpoint), in
@@ -85,15 +87,30 @@ def fault_settings(args: argparse.Namespace) -> dict[str, Any] | None:
     return None if schedule is None else schedule.settings()
 
 
-def _recorded(path: Path) -> tuple[Any, Any]:
-    """The ``faults`` entry and the frames' multisamples of a demo file's recorded settings."""
+def _settings(path: Path) -> dict[str, Any]:
+    """A demo file's recorded ``env_args``."""
     import json
 
     import h5py
 
     with h5py.File(path, "r") as handle:
-        settings = json.loads(handle["data"].attrs.get("env_args", "{}"))
+        settings: dict[str, Any] = json.loads(handle["data"].attrs.get("env_args", "{}"))
+    return settings
+
+
+def _recorded(path: Path) -> tuple[Any, Any]:
+    """The ``faults`` entry and the frames' multisamples of a demo file's recorded settings."""
+    settings = _settings(path)
     return settings.get("faults"), settings.get("config", {}).get("render_samples")
+
+
+def check_demo_suite(suite: str | None) -> None:
+    """Refuse a ``--demo-suite`` ``spr collect`` cannot record under (``SystemExit`` naming it)."""
+    from spr_reference.collect import COLLECT_SUITES
+
+    if suite is not None and suite not in COLLECT_SUITES:
+        valid = ", ".join(COLLECT_SUITES)
+        raise SystemExit(f"recipe: --demo-suite must be one of {valid}, actual value: {suite!r}")
 
 
 CHUNK_SEEDS = 1000
@@ -173,6 +190,11 @@ def collect(tasks: list[str], out: Path, args: argparse.Namespace) -> None:
                 f"recipe: {path} was collected with faults {found[0]} and render_samples {found[1]}, not "
                 f"{wanted[0]} and {wanted[1]}; use another --out or the same --faults/--fault-every/config"
             )
+        elif (under := _settings(path).get("suite")) != args.demo_suite:
+            raise SystemExit(
+                f"recipe: {path} was collected under suite {under}, not {args.demo_suite}; "
+                "use another --out or the same --demo-suite"
+            )
     running: list[subprocess.Popen[bytes]] = []
     while pending or running:
         while pending and len(running) < args.jobs:
@@ -186,6 +208,8 @@ def collect(tasks: list[str], out: Path, args: argparse.Namespace) -> None:
                 cmd += ["--render-samples", str(args.render_samples)]
             if args.faults is not None:
                 cmd += ["--faults", args.faults, "--fault-every", str(args.fault_every or 1)]
+            if args.demo_suite is not None:
+                cmd += ["--suite", args.demo_suite]
             _log(f"collect {task} chunk {k} ({n} demos)")
             running.append(subprocess.Popen(cmd, env=env))
         time.sleep(2)
@@ -236,6 +260,12 @@ def main() -> None:
     parser.add_argument(
         "--fault-every", type=int, default=None, metavar="K", help="spr collect --fault-every (default 1)"
     )
+    parser.add_argument(
+        "--demo-suite",
+        default=None,
+        metavar="NAME",
+        help="perturbed demos: spr collect --suite (e.g. robot-init)",
+    )
     parser.add_argument("--episodes", type=int, default=50, help="evaluation states per task (default 50)")
     parser.add_argument("--workers", type=int, default=2, help="evaluation workers (default 2)")
     parser.add_argument(
@@ -252,6 +282,7 @@ def main() -> None:
     out = args.out or Path("runs") / f"recipe-{args.suite}"
     config = args.config or CONFIGS / f"{args.suite}.json"
     fault_settings(args)  # bad values stop the recipe before anything runs
+    check_demo_suite(args.demo_suite)
     demo_chunks(tasks, args)
     from spr_reference.model.config import load_train_config
 

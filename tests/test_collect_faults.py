@@ -231,7 +231,7 @@ class _Done:
 
 def _args(**overrides: Any) -> Any:
     base = dict(demos=6, chunk_demos=15, image_size=128, seed=0, jobs=2, wrist=True, faults=None,
-                fault_every=None, render_samples=None)  # fmt: skip
+                fault_every=None, render_samples=None, demo_suite=None)  # fmt: skip
     return types.SimpleNamespace(**{**base, **overrides})
 
 
@@ -257,6 +257,26 @@ def test_recipe_passes_the_faults_to_spr_collect(
     assert cmd[cmd.index("--faults") + 1 :][:3] == ["drop,knock", "--fault-every", "3"]
     (plain,) = _commands(recipe, tmp_path / "plain", monkeypatch)
     assert "--faults" not in plain and "--fault-every" not in plain
+
+
+def test_recipe_passes_the_demo_suite_to_spr_collect_and_refuses_other_files(
+    recipe: types.ModuleType, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (cmd,) = _commands(recipe, tmp_path, monkeypatch, demo_suite="robot-init")
+    assert cmd[cmd.index("--suite") + 1] == "robot-init"
+    (plain,) = _commands(recipe, tmp_path / "plain", monkeypatch)
+    assert "--suite" not in plain
+    with pytest.raises(SystemExit, match=re.escape("recipe: --demo-suite must be one of camera, robot-init")):
+        recipe.check_demo_suite("drop")
+    recipe.check_demo_suite(None)
+    recipe.check_demo_suite("layout")
+    demos = tmp_path / "mixed" / "demos"
+    demos.mkdir(parents=True)
+    with DemoWriter(demos / "libero_object_0_c0.hdf5", task="t", instruction="i", env_args={}):
+        pass  # collected without a suite
+    with pytest.raises(SystemExit, match=re.escape("was collected under suite None, not layout")):
+        _commands(recipe, tmp_path / "mixed", monkeypatch, demo_suite="layout")
+    assert _commands(recipe, tmp_path / "mixed", monkeypatch) == []  # the same (no) suite: resumed
 
 
 def test_recipe_refuses_bad_fault_flags_and_mixed_demo_files(
