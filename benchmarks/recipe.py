@@ -87,30 +87,23 @@ def fault_settings(args: argparse.Namespace) -> dict[str, Any] | None:
     return None if schedule is None else schedule.settings()
 
 
-def _settings(path: Path) -> dict[str, Any]:
-    """A demo file's recorded ``env_args``."""
+def _recorded(path: Path) -> tuple[Any, Any, Any]:
+    """The ``faults`` entry, the frames' multisamples and the ``suite`` of a demo file's settings."""
     import json
 
     import h5py
 
     with h5py.File(path, "r") as handle:
-        settings: dict[str, Any] = json.loads(handle["data"].attrs.get("env_args", "{}"))
-    return settings
-
-
-def _recorded(path: Path) -> tuple[Any, Any]:
-    """The ``faults`` entry and the frames' multisamples of a demo file's recorded settings."""
-    settings = _settings(path)
-    return settings.get("faults"), settings.get("config", {}).get("render_samples")
+        settings = json.loads(handle["data"].attrs.get("env_args", "{}"))
+    return settings.get("faults"), settings.get("config", {}).get("render_samples"), settings.get("suite")
 
 
 def check_demo_suite(suite: str | None) -> None:
     """Refuse a ``--demo-suite`` ``spr collect`` cannot record under (``SystemExit`` naming it)."""
-    from spr_reference.collect import COLLECT_SUITES
+    from spr_reference.collect import suite_problem
 
-    if suite is not None and suite not in COLLECT_SUITES:
-        valid = ", ".join(COLLECT_SUITES)
-        raise SystemExit(f"recipe: --demo-suite must be one of {valid}, actual value: {suite!r}")
+    if (problem := suite_problem(suite, "--demo-suite")) is not None:
+        raise SystemExit(f"recipe: {problem}")
 
 
 CHUNK_SEEDS = 1000
@@ -185,12 +178,14 @@ def collect(tasks: list[str], out: Path, args: argparse.Namespace) -> None:
         path = demo_file(out, task, k)
         if not path.is_file():
             pending.append((task, k, n))
-        elif (found := _recorded(path)) != wanted:
+            continue
+        *found, under = _recorded(path)
+        if tuple(found) != wanted:
             raise SystemExit(
                 f"recipe: {path} was collected with faults {found[0]} and render_samples {found[1]}, not "
                 f"{wanted[0]} and {wanted[1]}; use another --out or the same --faults/--fault-every/config"
             )
-        elif (under := _settings(path).get("suite")) != args.demo_suite:
+        if under != args.demo_suite:
             raise SystemExit(
                 f"recipe: {path} was collected under suite {under}, not {args.demo_suite}; "
                 "use another --out or the same --demo-suite"

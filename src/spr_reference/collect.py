@@ -31,7 +31,7 @@ import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from spr_reference.eval.suites import SUITES
+from spr_reference.eval.suites import SUITES, suite_setup
 
 if TYPE_CHECKING:
     from spr_reference.conditions.fault_kinds import FaultSchedule
@@ -41,7 +41,7 @@ if TYPE_CHECKING:
     from spr_reference.loop import EpisodeResult
     from spr_reference.sim.env import SimEnv
 
-__all__ = ["COLLECT_SUITES", "add_collect_parser", "fault_schedule"]
+__all__ = ["COLLECT_SUITES", "add_collect_parser", "fault_schedule", "suite_problem"]
 
 COLLECT_SUITES = tuple(name for name in SUITES if name not in ("nominal", "faults", "drop"))
 """The ``spr eval`` suites ``spr collect --suite`` can record demos under (faults: ``--faults``)."""
@@ -143,10 +143,15 @@ def _run(
     return result, _fault_record(kind, spec, track.obj, result.faults, track.positions)
 
 
+def suite_problem(suite: str | None, flag: str = "--suite") -> str | None:
+    """Why ``spr collect`` cannot record under ``suite`` (a message naming ``flag``), else ``None``."""
+    if suite is None or suite in COLLECT_SUITES:
+        return None
+    return f"{flag} must be one of {', '.join(COLLECT_SUITES)}, actual value: {suite!r}"
+
+
 def _suite_perturbations(suite: str, task: str, number: int) -> Any:
     """The perturbations of episode number ``number`` under ``suite``, seeded by ``number``."""
-    from spr_reference.eval.suites import suite_setup
-
     return suite_setup(suite, task, episode=number, seed=number).perturbations
 
 
@@ -181,8 +186,8 @@ def _collect(args: argparse.Namespace) -> int:
     except ValueError as err:
         _log.error("--render-samples: %s", err)
         return 2
-    if args.suite is not None and args.suite not in COLLECT_SUITES:
-        _log.error("--suite must be one of %s, actual value: %r", ", ".join(COLLECT_SUITES), args.suite)
+    if (problem := suite_problem(args.suite)) is not None:
+        _log.error("%s", problem)
         return 2
     config = EnvConfig(image_size=args.image_size or 128, render_samples=args.render_samples)
     env = make_env(args.task, config)
