@@ -4,6 +4,8 @@ Run::
 
     MUJOCO_GL=egl python benchmarks/recipe.py libero_object --demos 30 --out runs/recipe-libero_object
     MUJOCO_GL=egl python benchmarks/recipe.py lift --demos 40 --stop-after train
+    MUJOCO_GL=egl python benchmarks/recipe.py libero_spatial --demos 40 --out runs/recipe-spatial
+    MUJOCO_GL=egl python benchmarks/recipe.py libero_10 --demos 40 --out runs/recipe-libero_10
     MUJOCO_GL=egl python benchmarks/recipe.py libero_object --faults drop-lifted,drop,knock --fault-every 3
     MUJOCO_GL=egl python benchmarks/recipe.py libero_object --demos 55,30,55,30,55,30,30,55,30,55 \
         --config src/spr_reference/model/configs/libero_object_fast.json --out runs/recipe-fast
@@ -30,9 +32,10 @@ Stages (each skipped when its output is complete, so rerunning the same command 
    ``<out>/train`` (``<out>/train-<variant>`` for another ``--variant``: an ablation trained on
    the same demos and records, which a second command with the same ``--out`` reuses).
 4. ``export``: the float16 checkpoint ``<out>/checkpoints/<suite>[-<variant>].safetensors``.
-5. ``eval``: ``spr eval`` on the 50 fixed initial states of every task (held out: no demo comes
-   from them), without the monitor (resumes by itself): policy ``spr+no-monitor``, or
-   ``baseline`` / ``no-rewind`` for those variants, in ``<out>/eval[-<variant>]``.
+5. ``eval``: ``spr eval`` on the 50 fixed initial states of every task of the recipe (held out: no
+   demo comes from them; for ``libero_10`` the six pick-and-place tasks the scripted expert
+   covers), without the monitor (resumes by itself): policy ``spr+no-monitor``, or ``baseline``
+   / ``no-rewind`` for those variants, in ``<out>/eval[-<variant>]``.
 
 Throughput: two collectors (one core each, ``LP_NUM_THREADS=1``) record about 2 demos/min of
 LIBERO-Object with the wrist camera on this 2-core machine when nothing else runs.
@@ -48,15 +51,25 @@ import time
 from pathlib import Path
 from typing import Any
 
+from spr_reference.sim.tasks import LIBERO_10_PICK_PLACE
+
 SUITES = {
     "libero_object": [f"libero_object/{i}" for i in range(10)],
     "libero_spatial": [f"libero_spatial/{i}" for i in range(10)],
+    "libero_10": [f"libero_10/{i}" for i in LIBERO_10_PICK_PLACE],  # the tasks the scripted expert covers
     "lift": ["lift"],
     "stack": ["stack"],
 }
 CONFIGS = Path(__file__).resolve().parent.parent / "src" / "spr_reference" / "model" / "configs"
+SHARED_CONFIGS = {"stack": "lift"}
+"""Suites trained with another suite's config (the stack recipe is the lift one)."""
 EVAL_POLICIES = {"full": "spr+no-monitor", "baseline": "baseline", "no_rewind": "no-rewind"}
 """Variant -> the ``spr eval`` policy that plays its checkpoint without the monitor."""
+
+
+def default_config(suite: str) -> Path:
+    """The training config a suite's recipe uses unless ``--config`` names another."""
+    return CONFIGS / f"{SHARED_CONFIGS.get(suite, suite)}.json"
 
 
 def _spr(*args: str) -> list[str]:
@@ -275,7 +288,7 @@ def main() -> None:
     args = parser.parse_args()
     tasks = SUITES[args.suite]
     out = args.out or Path("runs") / f"recipe-{args.suite}"
-    config = args.config or CONFIGS / f"{args.suite}.json"
+    config = args.config or default_config(args.suite)
     fault_settings(args)  # bad values stop the recipe before anything runs
     check_demo_suite(args.demo_suite)
     demo_chunks(tasks, args)
@@ -306,9 +319,10 @@ def main() -> None:
         _log(f"exported {exported}")
     if args.stop_after == "export":
         return
-    _run(_spr("eval", "--tasks", args.suite, "--suite", "nominal", "--policies", EVAL_POLICIES[args.variant],
-              "--episodes", str(args.episodes), "--workers", str(args.workers), "--checkpoints",
-              str(exported.parent), "--out", str(work / f"eval{suffix}"), "--quiet"))  # fmt: skip
+    _run(_spr("eval", "--tasks", ",".join(tasks), "--suite", "nominal", "--policies",
+              EVAL_POLICIES[args.variant], "--episodes", str(args.episodes), "--workers", str(args.workers),
+              "--checkpoints", str(exported.parent), "--out", str(work / f"eval{suffix}"),
+              "--quiet"))  # fmt: skip
 
 
 if __name__ == "__main__":

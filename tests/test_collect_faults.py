@@ -390,3 +390,23 @@ def test_recipe_refuses_a_variant_no_policy_plays(
     monkeypatch.setattr(recipe.sys, "argv", ["recipe.py", "libero_object", "--variant", "no_semantics"])
     with pytest.raises(SystemExit):
         recipe.main()
+
+
+@pytest.mark.parametrize("suite", ["libero_object", "libero_spatial", "libero_10", "lift", "stack"])
+def test_every_recipe_suite_has_a_valid_config_and_only_expert_tasks(
+    recipe: types.ModuleType, suite: str
+) -> None:
+    from spr_reference.model.config import load_train_config
+    from spr_reference.sim.tasks import EXPERT_TASKS, get_task
+
+    tasks = recipe.SUITES[suite]
+    assert tasks and set(tasks) <= set(EXPERT_TASKS)
+    config = load_train_config(recipe.default_config(suite))
+    longest = max(len(get_task(t).instruction.split()) for t in tasks)
+    assert config.model.max_instruction_tokens >= min(longest, 16)  # the words that tell tasks apart
+
+
+def test_the_libero_10_recipe_covers_only_its_pick_and_place_tasks(recipe: types.ModuleType) -> None:
+    assert recipe.SUITES["libero_10"] == ["libero_10/0", "libero_10/1", "libero_10/4", "libero_10/5",
+                                          "libero_10/6", "libero_10/7"]  # fmt: skip
+    assert set(recipe.SUITES) == {"libero_object", "libero_spatial", "libero_10", "lift", "stack"}
