@@ -35,12 +35,7 @@ from spr_reference.sim.build import (
 )
 from spr_reference.sim.camera import CameraModel, ProjectedPoint, free_render_context, to_policy_image
 from spr_reference.sim.edits import SceneEdits
-from spr_reference.sim.fixture_frames import (
-    carry_to_fixture_poses,
-    fixture_poses,
-    objects_on_fixtures,
-    place_at_origin,
-)
+from spr_reference.sim.fixture_frames import reset_with_fixtures_at_origin
 from spr_reference.sim.frames import render_raw, set_offscreen_samples
 from spr_reference.sim.model_edits import ModelEdits
 from spr_reference.sim.observation import EnvConfig, Goal, ObjectPose, Observation
@@ -178,14 +173,8 @@ class SimEnv(SceneEdits):
             rng = np.random.default_rng([_FRESH_STATE_SEED, seed])
             return robosuite_sample_state(self._rs, str(self.task.env_class), base, rng)
         self._sample_fixture_pose()
-        self._apply_fixture_pose()
-        target = fixture_poses(self._rs)
-        place_at_origin(self._rs)  # what LIBERO's site samplers assume (fixture_frames)
-        with global_rng_seeded(_FRESH_STATE_SEED + seed):
-            self._raw.reset()
-        drawn = fixture_poses(self._rs)
-        self._apply_fixture_pose()
-        carry_to_fixture_poses(self._rs, objects_on_fixtures(self._rs), drawn, target)
+        with global_rng_seeded(_FRESH_STATE_SEED + seed):  # objects on fixtures: see fixture_frames
+            reset_with_fixtures_at_origin(self._rs, self._raw.reset, self._apply_fixture_pose)
         self.sim.forward()
         return self.get_state()
 

@@ -13,6 +13,7 @@ fixture, rigidly, from the pose the sampler drew to the episode's pose.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import mujoco
@@ -25,6 +26,7 @@ __all__ = [
     "fixture_poses",
     "objects_on_fixtures",
     "place_at_origin",
+    "reset_with_fixtures_at_origin",
 ]
 
 FixturePoses = dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]]
@@ -91,3 +93,17 @@ def carry_to_fixture_poses(
         quat = np.empty(4)
         mujoco.mju_mulQuat(quat, relative, qpos[3:7])
         data.set_joint_qpos(joint, np.concatenate([pos + p1, quat]))
+
+
+def reset_with_fixtures_at_origin(
+    rs_env: Any, reset: Callable[[], Any], apply_episode_pose: Callable[[], None]
+) -> None:
+    """Run LIBERO's sampling ``reset`` with the fixtures at the origin, then put every fixture back
+    at the episode's pose (``apply_episode_pose``), carrying the objects LIBERO placed on it."""
+    apply_episode_pose()
+    target = fixture_poses(rs_env)
+    place_at_origin(rs_env)
+    reset()
+    drawn = fixture_poses(rs_env)
+    apply_episode_pose()
+    carry_to_fixture_poses(rs_env, objects_on_fixtures(rs_env), drawn, target)
