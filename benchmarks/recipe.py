@@ -51,6 +51,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from spr_reference.model.config import CONFIGS
 from spr_reference.sim.tasks import LIBERO_10_PICK_PLACE
 
 SUITES = {
@@ -60,16 +61,13 @@ SUITES = {
     "lift": ["lift"],
     "stack": ["stack"],
 }
-CONFIGS = Path(__file__).resolve().parent.parent / "src" / "spr_reference" / "model" / "configs"
-SHARED_CONFIGS = {"stack": "lift"}
-"""Suites trained with another suite's config (the stack recipe is the lift one)."""
 EVAL_POLICIES = {"full": "spr+no-monitor", "baseline": "baseline", "no_rewind": "no-rewind"}
 """Variant -> the ``spr eval`` policy that plays its checkpoint without the monitor."""
 
 
 def default_config(suite: str) -> Path:
     """The training config a suite's recipe uses unless ``--config`` names another."""
-    return CONFIGS / f"{SHARED_CONFIGS.get(suite, suite)}.json"
+    return CONFIGS / f"{suite}.json"
 
 
 def _spr(*args: str) -> list[str]:

@@ -4,7 +4,6 @@ themselves are checked in ``tests/sim/test_recording_faults.py``)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import types
@@ -205,16 +204,10 @@ def test_the_writer_refuses_a_fault_without_a_kind(tmp_path: Path) -> None:
 
 # -- benchmarks/recipe.py passes the option through -----------------------------------------------
 
-_RECIPE = Path(__file__).resolve().parents[1] / "benchmarks" / "recipe.py"
-
 
 @pytest.fixture(scope="module")
-def recipe() -> types.ModuleType:
-    spec = importlib.util.spec_from_file_location("recipe", _RECIPE)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def recipe(benchmark_script) -> types.ModuleType:
+    return benchmark_script("recipe")
 
 
 class _Done:

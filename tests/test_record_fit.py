@@ -2,24 +2,16 @@
 
 from __future__ import annotations
 
-import importlib
 import re
-import sys
 import types
 from pathlib import Path
 
 import pytest
 
-_BENCHMARKS = str(Path(__file__).resolve().parents[1] / "benchmarks")
-
 
 @pytest.fixture(scope="module")
-def record_fit() -> types.ModuleType:
-    sys.path.insert(0, _BENCHMARKS)
-    try:
-        return importlib.import_module("record_fit")
-    finally:
-        sys.path.remove(_BENCHMARKS)
+def record_fit(benchmark_script) -> types.ModuleType:
+    return benchmark_script("record_fit")
 
 
 @pytest.mark.parametrize("value", ["shipped", "=a.safetensors", "shipped=", ""])

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -10,16 +9,10 @@ import pytest
 
 from progress_monitor import MonitorConfig
 
-_SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "verify_results.py"
-
 
 @pytest.fixture(scope="module")
-def verify():
-    spec = importlib.util.spec_from_file_location("verify_results", _SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def verify(benchmark_script):
+    return benchmark_script("verify_results")
 
 
 ROW = {
@@ -70,7 +63,8 @@ def test_every_recorded_row_rebuilds_its_own_job(verify) -> None:
     """The shipped results folders load and re-run as the jobs that recorded them."""
     from spr_reference.eval import load_records
 
-    folders = sorted(p.parent for p in (_SCRIPT.parent / "results").rglob("episodes.jsonl"))
+    results = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
+    folders = sorted(p.parent for p in results.rglob("episodes.jsonl"))
     assert len(folders) >= 5
     for folder in folders:
         rows = load_records(folder)

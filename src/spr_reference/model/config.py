@@ -135,10 +135,53 @@ class TrainConfig(BaseModel):
 
 
 def load_train_config(path: str | Path | None) -> TrainConfig:
-    """A training config from a JSON file (``None``: the defaults); errors name the file."""
+    """A training config from a JSON file (``None``: the defaults); errors name the file.
+
+    A config may start from another one: ``"base": "libero_object_fast.json"`` (a path relative to
+    the config's own folder) takes every value of that file, then this file's values over it (nested
+    objects such as ``model`` and ``augment`` merged key by key).
+
+    Example:
+        >>> load_train_config(CONFIGS / "stack.json").model.max_instruction_tokens
+        8
+    """
     if path is None:
         return TrainConfig()
     try:
-        return TrainConfig.model_validate(json.loads(Path(path).read_text()))
+        return TrainConfig.model_validate(_resolved(Path(path), ()))
     except (OSError, json.JSONDecodeError, ValidationError) as err:
         raise ModelError(f"bad training config {str(path)!r}: {err}") from None
+
+
+CONFIGS = Path(__file__).resolve().parent / "configs"
+"""The shipped models' training configs."""
+
+
+def _resolved(path: Path, chain: tuple[Path, ...]) -> dict[str, object]:
+    """The JSON object of ``path`` over the one its ``base`` names, recursively."""
+    if path.resolve() in chain:
+        cycle = " -> ".join(str(p) for p in (*chain, path.resolve()))
+        raise ModelError(f"bad training config {str(chain[0])!r}: its bases form a cycle: {cycle}")
+    values = json.loads(path.read_text())
+    if not isinstance(values, dict):
+        raise ModelError(
+            f"bad training config {str(path)!r}: a JSON object is needed, not {type(values).__name__}"
+        )
+    base = values.pop("base", None)
+    if base is None:
+        return values
+    if not isinstance(base, str):
+        raise ModelError(f"bad training config {str(path)!r}: 'base' must be a file name, not {base!r}")
+    base_path = path.parent / base
+    if not base_path.is_file():
+        raise ModelError(f"bad training config {str(path)!r}: its base {str(base_path)!r} does not exist")
+    return _merged(_resolved(base_path, (*chain, path.resolve())), values)
+
+
+def _merged(base: dict[str, object], over: dict[str, object]) -> dict[str, object]:
+    """``over``'s values over ``base``'s, nested objects key by key."""
+    out = dict(base)
+    for key, value in over.items():
+        below = out.get(key)
+        out[key] = _merged(below, value) if isinstance(below, dict) and isinstance(value, dict) else value
+    return out
