@@ -89,6 +89,17 @@ def test_a_registered_detector_is_configurable_from_json_replayable_and_calibrat
         register_detector(type("Other", (HighCountConfig,), {}))
 
 
+def test_a_detector_type_without_build_is_refused_clearly():
+    class NoBuild(DetectorConfig):
+        type: Literal["no_build"] = "no_build"
+
+    with pytest.raises(TypeError, match=re.escape("NoBuild must define build()")):
+        register_detector(NoBuild)
+    assert "no_build" not in DETECTORS
+    with pytest.raises(TypeError, match="abstract method build"):
+        NoBuild()
+
+
 def test_calibrate_detectors_and_grid(log, tmp_path):
     chosen = tmp_path / "c.json"
     code, out, err = run(

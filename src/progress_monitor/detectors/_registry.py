@@ -8,6 +8,7 @@ names (``{"type": "progress_stall", ...}``), and ``progress-monitor replay|calib
 
 from __future__ import annotations
 
+import inspect
 from typing import Final
 
 from progress_monitor.detectors._approach import ApproachStallConfig
@@ -67,11 +68,14 @@ def register_detector(config_class: type[DetectorConfig], *, replace: bool = Fal
     """Register a settings class under its ``type`` name (``replace=True`` to override one).
 
     Raises:
-        TypeError: ``config_class`` is not a :class:`DetectorConfig` subclass with a ``type`` default.
+        TypeError: ``config_class`` is not a :class:`DetectorConfig` subclass with a ``type`` default
+            and a ``build`` method.
         ValueError: the name is taken and ``replace`` is false.
     """
     if not (isinstance(config_class, type) and issubclass(config_class, DetectorConfig)):
         raise TypeError(f"a detector type must subclass DetectorConfig, actual value: {config_class!r}")
+    if inspect.isabstract(config_class):
+        raise TypeError(f"{config_class.__name__} must define build() (the detector its settings describe)")
     name = config_class.type_name()
     if not name or name == "None":
         raise TypeError(f"{config_class.__name__} must give its type field a default (its registry name)")

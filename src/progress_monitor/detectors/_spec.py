@@ -10,6 +10,7 @@ ordered chains (see ``docs/detectors.md``).
 
 from __future__ import annotations
 
+import abc
 import itertools
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, NamedTuple
@@ -72,9 +73,10 @@ class DetectorConfig(_Config):
         """``name`` when given, else the type's short label."""
         return self.name or self.label or self.type
 
+    @abc.abstractmethod
     def build(self) -> Detector:
-        """The detector these settings describe."""
-        raise NotImplementedError(f"{type(self).__name__} must define build()")
+        """The detector these settings describe (every detector type defines it: a config class
+        without it cannot be instantiated; pydantic's model metaclass derives from ``ABCMeta``)."""
 
     def regression_latency(self) -> tuple[int, int] | None:
         """``(settle, within)``: after ``settle`` queries at one count, a count that rises (by the
