@@ -4,7 +4,7 @@ Run::
 
     MUJOCO_GL=egl python benchmarks/recipe.py libero_object --demos 30 --out runs/recipe-libero_object
     MUJOCO_GL=egl python benchmarks/recipe.py lift --demos 40 --stop-after train
-    MUJOCO_GL=egl python benchmarks/recipe.py stack --demos 150 --out runs/recipe-stack
+    MUJOCO_GL=egl python benchmarks/recipe.py stack --demos 300 --out runs/recipe-stack
     MUJOCO_GL=egl python benchmarks/recipe.py libero_spatial --demos 40 --out runs/recipe-spatial
     MUJOCO_GL=egl python benchmarks/recipe.py libero_10 --demos 40 --out runs/recipe-libero_10
     MUJOCO_GL=egl python benchmarks/recipe.py libero_object --faults drop-lifted,drop,knock --fault-every 3
