@@ -30,6 +30,7 @@ Example:
 
 from __future__ import annotations
 
+import abc
 import json
 import os
 import re
@@ -88,7 +89,7 @@ class FileInfo:
     orientation: str
 
 
-class Hdf5DemoSource:
+class Hdf5DemoSource(abc.ABC):
     """Common reader of LIBERO-layout HDF5 files (one task a file); subclasses read the file-level
     facts (:meth:`file_info`) and say whether ``obs[k]`` follows ``actions[k]`` (``obs_after``).
 
@@ -117,9 +118,9 @@ class Hdf5DemoSource:
         self.suites = suites
         self._info: dict[Path, FileInfo] = {}
 
+    @abc.abstractmethod
     def file_info(self, file: Path, data: Any) -> FileInfo:
-        """The file-level facts of ``file`` (its ``data`` group is open)."""
-        raise NotImplementedError
+        """The file-level facts of ``file`` (its ``data`` group is open); every subclass reads them."""
 
     def settings(self) -> dict[str, Any]:
         """JSON-ready description of the source."""
