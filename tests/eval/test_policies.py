@@ -128,10 +128,55 @@ def test_an_unknown_modifier_lists_the_monitor_configs(ckpts: Path) -> None:
         PolicyUnavailableError,
         match=re.escape(
             "unknown policy modifier 'cal' in 'spr+cal'; valid modifiers: monitor, no-monitor, "
-            "reverse-replay; monitor configs: mine, paper, sprvla"
+            "retry-sample, reverse-replay; monitor configs: mine, paper, sprvla"
         ),
     ):
         resolve_policy("spr+cal", "lift", checkpoints=ckpts, monitor_configs={"mine": MonitorConfig()})
+
+
+def test_retry_sample_samples_a_monitored_checkpoint_after_its_rewind(ckpts: Path) -> None:
+    from progress_monitor import MonitorConfig
+    from spr_reference.model.retry import SampledRetry
+
+    stall = MonitorConfig(detectors=[{"type": "progress_stall"}], rewind={"instruction": "go home"})
+    spec = resolve_policy(
+        "spr+stall+retry-sample", "lift", checkpoints=ckpts, monitor_configs={"stall": stall}
+    )
+    assert (spec.retry_temperature, spec.monitor, spec.monitor_mode) == (1.0, "stall", "instruction")
+    assert spec.resolved == (
+        "full checkpoint lift.safetensors, monitor (rewind), config stall, "
+        "answers sampled at temperature 1 after the first rewind"
+    )
+    assert spec.to_dict()["retry_temperature"] == 1.0
+
+    class Bare:
+        def reset(self) -> None:
+            pass
+
+    bare = Bare()
+    wrapped = spec.episode_policy(bare, seed=11)
+    assert isinstance(wrapped, SampledRetry) and wrapped.policy is bare
+    assert (wrapped.rewind_instruction, wrapped.seed, wrapped.temperature) == ("go home", 11, 1.0)
+    # without the modifier the policy plays as it is
+    plain = resolve_policy("spr+stall", "lift", checkpoints=ckpts, monitor_configs={"stall": stall})
+    assert plain.retry_temperature is None and plain.episode_policy(bare, seed=11) is bare
+
+
+@pytest.mark.parametrize(
+    ("name", "has"),
+    [
+        ("spr+no-monitor+retry-sample", "no monitor"),
+        ("spr+retry-sample+reverse-replay", "monitor (reverse replay)"),
+        ("baseline+retry-sample", "no monitor"),
+        ("expert+retry-sample", "monitor (rewind) and is the expert"),
+    ],
+)
+def test_retry_sample_without_a_rewinding_checkpoint_policy_is_refused(
+    ckpts: Path, name: str, has: str
+) -> None:
+    message = f"policy {name!r}: +retry-sample needs a checkpoint policy with a monitor in rewind "
+    with pytest.raises(PolicyUnavailableError, match=re.escape(message) + ".*" + re.escape(has)):
+        resolve_policy(name, "lift", checkpoints=ckpts)
 
 
 def test_monitor_config_items_are_parsed_with_names(tmp_path: Path) -> None:
@@ -155,6 +200,7 @@ def test_monitor_config_items_are_parsed_with_names(tmp_path: Path) -> None:
             "the name 'no-monitor' must be letters, digits, '_', '.' or '-' and not a policy",
         ),
         ("x=missing.json", "--monitor-config 'x=missing.json': path: cannot read config file"),
+        ("retry-sample=x.json", "the name 'retry-sample' must be letters, digits, '_', '.' or '-' and not a"),
     ],
 )
 def test_bad_monitor_config_items_are_named(item: str, message: str) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 import torch
 from hypothesis import given, settings
@@ -125,3 +127,55 @@ def test_a_single_allowed_count_is_certain() -> None:
         _net(spec, 0), Grammar(TOK, spec), torch.zeros((1, 32, 32, 3), dtype=torch.uint8), torch.tensor([[1]])
     )
     assert probability == 1.0 and parse_plan(TOK.decode(ids), action_decoder=_decoder()).count == 0
+
+
+def _draws(spec: AnswerSpec, seed: int, temperature: float, draw_seed: int) -> list[int]:
+    grammar, net, image, instr = _query(spec, seed, 90)
+    generator = torch.Generator().manual_seed(draw_seed)
+    return decode_answer(net, grammar, image, instr, temperature=temperature, generator=generator).ids
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    spec_index=st.integers(0, len(SPECS) - 1),
+    seed=st.integers(0, 2**16),
+    temperature=st.floats(0.05, 20.0),
+    draw_seed=st.integers(0, 2**31),
+)
+def test_sampled_answers_are_well_formed_and_reproducible(
+    spec_index: int, seed: int, temperature: float, draw_seed: int
+) -> None:
+    spec = SPECS[spec_index]
+    ids = _draws(spec, seed, temperature, draw_seed)
+    assert ids == _draws(spec, seed, temperature, draw_seed)  # the generator's seed decides the draws
+    assert ids[0] == BOS and ids[-1] == EOS
+    text = TOK.decode(ids)
+    parse_plan(text, strict=True, action_decoder=None if not spec.chunk else _decoder())
+    assert TOK.encode(text) == ids
+
+
+def test_sampling_draws_other_answers_and_a_cold_temperature_is_greedy() -> None:
+    spec = SPECS[0]
+    grammar, net, image, instr = _query(spec, 3, 90)
+    greedy = decode_answer(net, grammar, image, instr)
+    assert decode_answer(net, grammar, image, instr, temperature=0.0).ids == greedy.ids
+    assert _draws(spec, 3, 1e-6, 0) == greedy.ids  # the softmax of the scaled logits is one-hot
+    hot = {tuple(_draws(spec, 3, 50.0, s)) for s in range(5)}
+    assert len(hot) > 1 and tuple(greedy.ids) not in hot
+
+
+@pytest.mark.parametrize(
+    ("temperature", "generator", "message"),
+    [
+        (-0.5, torch.Generator(), "temperature must be a finite number >= 0, actual value: -0.5"),
+        (float("nan"), torch.Generator(), "temperature must be a finite number >= 0, actual value: nan"),
+        (float("inf"), torch.Generator(), "temperature must be a finite number >= 0, actual value: inf"),
+        (1.0, None, "sampling (temperature > 0) needs a seeded torch.Generator"),
+    ],
+)
+def test_a_bad_temperature_is_refused(
+    temperature: float, generator: torch.Generator | None, message: str
+) -> None:
+    grammar, net, image, instr = _query(SPECS[0], 0, 90)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        decode_answer(net, grammar, image, instr, temperature=temperature, generator=generator)

@@ -39,18 +39,19 @@ def parse_monitor_configs(items: list[str]) -> dict[str, Any]:
     """
     from progress_monitor import ConfigError
     from progress_monitor.cli import config_argument
-    from spr_reference.eval.policies import BASE_POLICIES, MODIFIERS
+    from spr_reference.eval.policies import BASE_POLICIES, MODIFIERS, RETRY_MODIFIERS
 
     out: dict[str, Any] = {}
+    reserved = {*MODIFIERS, *RETRY_MODIFIERS, *BASE_POLICIES}
     for item in items:
         name, sep, spec = item.partition("=")
         if not sep:
             spec = item
             name = item.removeprefix("preset:") if item.startswith("preset:") else Path(item).stem
-        if not re.fullmatch(r"[A-Za-z0-9_.-]+", name) or name in MODIFIERS or name in BASE_POLICIES:
+        if not re.fullmatch(r"[A-Za-z0-9_.-]+", name) or name in reserved:
             raise ValueError(
                 f"--monitor-config {item!r}: the name {name!r} must be letters, digits, '_', '.' or '-' "
-                f"and not a policy name or modifier ({', '.join(sorted({*MODIFIERS, *BASE_POLICIES}))})"
+                f"and not a policy name or modifier ({', '.join(sorted(reserved))})"
             )
         if name in out:
             raise ValueError(f"--monitor-config {item!r}: the name {name!r} is given twice")

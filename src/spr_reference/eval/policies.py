@@ -16,7 +16,11 @@ base name       what runs
 
 Modifiers: ``+monitor`` (monitor in rewind mode), ``+no-monitor``, ``+reverse-replay`` (monitor
 in ``reverse_replay`` mode: the model-free recovery for policies never trained to rewind).
-For example ``baseline+reverse-replay`` or ``expert+no-monitor``.
+For example ``baseline+reverse-replay`` or ``expert+no-monitor``. ``+retry-sample`` changes the
+policy, not the monitor: a checkpoint policy that answers greedily until its first rewind and
+samples its answers (temperature 1, seeded with the episode's seed) from then on
+(:class:`~spr_reference.model.retry.SampledRetry`), so the retry does not replay the plan that
+failed; it needs a monitor in rewind mode (``spr+cal_stall+retry-sample``).
 
 A modifier may also name a **monitor config**: a preset (``+paper``, ``+sprvla``) or a config given
 to ``spr eval --monitor-config NAME=cfg.json`` (any :class:`~progress_monitor.MonitorConfig` JSON,
@@ -50,6 +54,7 @@ from spr_reference.model.checkpoint_files import checkpoint_filename, find_check
 __all__ = [
     "BASE_POLICIES",
     "MODIFIERS",
+    "RETRY_MODIFIERS",
     "PolicySpec",
     "PolicyUnavailableError",
     "default_checkpoint_dir",
@@ -72,6 +77,9 @@ MODIFIERS: Final[dict[str, MonitorMode | None]] = {
     "reverse-replay": "reverse_replay",
 }
 """``+modifier`` -> the monitor mode it sets (``None``: no monitor)."""
+
+RETRY_MODIFIERS: Final[dict[str, float]] = {"retry-sample": 1.0}
+"""``+modifier`` -> the temperature the policy's answers take after the first rewind."""
 
 
 class PolicyUnavailableError(LookupError):
@@ -112,6 +120,8 @@ class PolicySpec:
         resolved: a human-readable line saying what was actually used.
         monitor: the named monitor config the name asked for (``None``: the run's preset).
         config: that config (``None``: the run's preset).
+        retry_temperature: the temperature of the answers after the first rewind (``None``:
+            greedy throughout; see ``+retry-sample``).
     """
 
     name: str
@@ -123,6 +133,7 @@ class PolicySpec:
     resolved: str
     monitor: str | None = None
     config: MonitorConfig | None = None
+    retry_temperature: float | None = None
 
     @property
     def model_key(self) -> str:
@@ -138,6 +149,22 @@ class PolicySpec:
         from spr_reference.model import SPRPolicy
 
         return SPRPolicy.from_checkpoint(self.checkpoint, threads=1)
+
+    def episode_policy(self, policy: Any, *, seed: int, preset: str = "paper") -> Any:
+        """``policy`` as one episode with ``seed`` plays it: wrapped in
+        :class:`~spr_reference.model.retry.SampledRetry` for ``+retry-sample``, else itself."""
+        if self.retry_temperature is None:
+            return policy
+        from spr_reference.model.retry import SampledRetry
+
+        config = self.monitor_config(preset)
+        assert config is not None  # resolve_policy refuses a retry without a rewinding monitor
+        return SampledRetry(
+            policy,
+            rewind_instruction=config.rewind.instruction,
+            temperature=self.retry_temperature,
+            seed=seed,
+        )
 
     def monitor_config(self, preset: str = "paper") -> MonitorConfig | None:
         """The monitor config (the named config, else ``preset``, with this spec's rewind mode), or
@@ -167,6 +194,7 @@ class PolicySpec:
             "monitor_mode": self.monitor_mode,
             "resolved": self.resolved,
             "monitor": self.monitor,
+            "retry_temperature": self.retry_temperature,
         }
 
 
@@ -200,15 +228,18 @@ def resolve_policy(
         **(monitor_configs or {}),
     }
     chosen: str | None = None
+    retry: float | None = None
     for mod in mods:
         if mod in MODIFIERS:
             mode = MODIFIERS[mod]
+        elif mod in RETRY_MODIFIERS:
+            retry = RETRY_MODIFIERS[mod]
         elif mod in named:
             chosen, mode = mod, named[mod].rewind.mode
         else:
             raise PolicyUnavailableError(
                 f"unknown policy modifier {mod!r} in {name!r}; "
-                f"valid modifiers: {', '.join(sorted(MODIFIERS))}; "
+                f"valid modifiers: {', '.join(sorted({*MODIFIERS, *RETRY_MODIFIERS}))}; "
                 f"monitor configs: {', '.join(sorted(named))}"
             )
     monitor = {
@@ -218,8 +249,16 @@ def resolve_policy(
     }[mode]
     if mode is not None and chosen is not None:
         monitor += f", config {chosen}"
+    if retry is not None:
+        if mode != "instruction" or variant is None:
+            raise PolicyUnavailableError(
+                f"policy {name!r}: +retry-sample needs a checkpoint policy with a monitor in rewind "
+                f"(instruction) mode; this one has {monitor}"
+                + (" and is the expert" if variant is None else "")
+            )
+        monitor += f", answers sampled at temperature {retry:g} after the first rewind"
     config = None if chosen is None else named[chosen]
-    extra = {"monitor": chosen, "config": config}
+    extra = {"monitor": chosen, "config": config, "retry_temperature": retry}
     if variant is None:
         return PolicySpec(name, task, "expert", None, None, mode, f"scripted expert, {monitor}", **extra)
     folder = Path(checkpoints) if checkpoints is not None else default_checkpoint_dir()

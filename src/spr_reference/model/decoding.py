@@ -1,7 +1,10 @@
-"""Greedy constrained decoding with a key-value cache.
+"""Constrained decoding with a key-value cache: greedy, or sampled at a temperature.
 
 The prefix (image and instruction tokens) is run once. Then, at each step, the grammar's mask
-keeps only the allowed tokens and the best one is taken; runs of forced tokens (field markers,
+keeps only the allowed tokens and the best one is taken (or, with ``temperature > 0``, one is
+drawn from the softmax of the allowed logits divided by the temperature, with the caller's seeded
+``torch.Generator``: what :class:`~spr_reference.model.retry.SampledRetry` uses after a rewind);
+runs of forced tokens (field markers,
 ``<row>``, ``<end>``) are appended without asking the network and fed together in the next
 call, so the number of network calls is the number of real choices.
 
@@ -20,6 +23,7 @@ allowed id range of the logits, without masking the whole vocabulary.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -135,6 +139,12 @@ def _best(logits: torch.Tensor, allowed: TokenSet) -> int:
     return int(torch.argmax(logits.masked_fill(allowed.blocked, float("-inf"))))
 
 
+def _draw(logits: torch.Tensor, allowed: TokenSet, temperature: float, generator: torch.Generator) -> int:
+    """One allowed token drawn from ``softmax(logits / temperature)`` over the allowed tokens."""
+    probs = torch.softmax(logits.masked_fill(allowed.blocked, float("-inf")).float() / temperature, dim=-1)
+    return int(torch.multinomial(probs, 1, generator=generator))
+
+
 @torch.inference_mode()
 def decode_answer(
     net: SPRNet,
@@ -144,6 +154,8 @@ def decode_answer(
     wrist: torch.Tensor | None = None,
     *,
     follow: Sequence[int] | None = None,
+    temperature: float = 0.0,
+    generator: torch.Generator | None = None,
 ) -> DecodedAnswer:
     """The answer ids (``<bos>`` .. ``<eos>``) for one query, and the count's probability.
 
@@ -155,10 +167,20 @@ def decode_answer(
         wrist: uint8 wrist image ``(1, H, W, 3)`` or ``None``.
         follow: a full answer (``<bos>`` .. ``<eos>``) to take at every choice instead of the
             best token; the network runs exactly as in greedy decoding (for benchmarks).
+        temperature: ``0`` (greedy, the default) or the temperature each choice is drawn at.
+        generator: the seeded generator the draws take (required with ``temperature > 0``).
 
     Returns:
-        The ids (they always decode to a well-formed answer) and the count's probability.
+        The ids (they always decode to a well-formed answer) and the count's probability
+        (greedy or not, the probability the network gave the count token taken).
+
+    Raises:
+        ValueError: a negative or non-finite temperature, or a temperature without a generator.
     """
+    if not (temperature >= 0 and math.isfinite(temperature)):
+        raise ValueError(f"temperature must be a finite number >= 0, actual value: {temperature!r}")
+    if temperature > 0 and generator is None:
+        raise ValueError("sampling (temperature > 0) needs a seeded torch.Generator")
     cache = net.new_cache(1)
     net.extend(
         net.prefix(image, wrist, instruction[:, : net.config.max_instruction_tokens]), cache, full_prefix=True
@@ -184,7 +206,10 @@ def decode_answer(
             )
         logits = blocks.logits(ids[fed:], slots[fed:], fed)
         fed = len(ids)
-        token = _best(logits, allowed)
+        if generator is None or temperature == 0:
+            token = _best(logits, allowed)
+        else:
+            token = _draw(logits, allowed, temperature, generator)
         if follow is not None:
             token = int(follow[len(ids)])
         if state.kind == COUNT:

@@ -162,13 +162,23 @@ class SPRPolicy:
             raise ValueError(f"an image must be (H, W, 3) uint8, actual shape: {arr.shape}")
         return resize_uint8(torch.from_numpy(arr)[None], self.checkpoint.config.image_size)
 
-    def __call__(self, observation: Any, instruction: str) -> SPROutput:
+    def __call__(
+        self,
+        observation: Any,
+        instruction: str,
+        *,
+        temperature: float = 0.0,
+        generator: torch.Generator | None = None,
+    ) -> SPROutput:
         """Answer one query.
 
         Args:
             observation: an object with ``image`` (and ``wrist_image`` for wrist models), or
                 the ``(H, W, 3)`` uint8 image itself.
             instruction: the instruction (the task's, or the rewind instruction).
+            temperature: ``0`` decodes greedily (the default); above, each choice is drawn at
+                that temperature from ``generator`` (see :func:`decode_answer`).
+            generator: the seeded generator for ``temperature > 0``.
         """
         if self.threads is not None and torch.get_num_threads() != self.threads:
             torch.set_num_threads(self.threads)
@@ -184,7 +194,15 @@ class SPRPolicy:
                 )
             wrist = self._image(wrist_image)
         instr = torch.tensor([self.tokenizer.text_ids(instruction) or [0]])
-        ids, count_probability = decode_answer(self.net, self.grammar, self._image(image), instr, wrist)
+        ids, count_probability = decode_answer(
+            self.net,
+            self.grammar,
+            self._image(image),
+            instr,
+            wrist,
+            temperature=temperature,
+            generator=generator,
+        )
         text, plan = read_answer(self.tokenizer, self.decoder, ids, count_probability)
         actions = np.asarray(plan.actions if plan.actions else np.zeros((0, 7)), dtype=np.float64)
         return SPROutput(text, plan, actions, tuple(ids))
