@@ -86,8 +86,13 @@ def test_item10_the_shipped_checkpoints_load_with_and_without_a_hash() -> None:
             if "sha256" in (f.metadata() or {}):
                 hashed.add(path.name)
         assert load_checkpoint(path).net.num_parameters() > 0
-    # the LIBERO-Object model and its baseline (exported 2026-12-15), the stack model (2026-12-24)
-    assert hashed == {"libero_object.safetensors", "libero_object-baseline.safetensors", "stack.safetensors"}
+    # the LIBERO-Object model and its baseline (exported 2026-12-15), the stack model and its baseline
+    assert hashed == {
+        "libero_object.safetensors",
+        "libero_object-baseline.safetensors",
+        "stack.safetensors",
+        "stack-baseline.safetensors",
+    }
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf")])
