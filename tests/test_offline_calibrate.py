@@ -179,13 +179,21 @@ counts = st.lists(st.one_of(st.none(), st.integers(0, 4)), max_size=40)
 
 
 @settings(max_examples=150, deadline=None)
-@given(counts, st.dictionaries(st.integers(0, 4), st.integers(1, 6)), st.one_of(st.none(), st.integers(1, 6)))
-def test_stall_segments_give_the_detectors_first_firing(sequence, thresholds, default):
-    """The fitted detector's one pass: a recorder's segments say exactly where any ProgressStall fires."""
+@given(
+    counts,
+    st.dictionaries(st.integers(0, 4), st.integers(1, 6)),
+    st.one_of(st.none(), st.integers(1, 6)),
+    st.integers(1, 3),
+)
+def test_stall_segments_give_the_detectors_first_firing(sequence, thresholds, default, confirm):
+    """The fitted detector's one pass: a recorder's segments say exactly where any ProgressStall
+    (with the recorder's debouncing) fires."""
     episode = episode_of([None if c is None else Plan(count=c) for c in sequence])
-    recorder = StallRecorder()
+    recorder = StallRecorder(confirm=confirm)
     replay_episode(episode, {"rec": recorder})
-    config = ProgressStallConfig(thresholds=thresholds, default=default)
+    thresholds = {c: t if c == 0 else max(t, confirm) for c, t in thresholds.items()}
+    default = None if default is None else max(default, confirm)
+    config = ProgressStallConfig(thresholds=thresholds, default=default, confirm=confirm)
     fired = replay_episode(episode, {"stall": MonitorConfig(detectors=[config])}).first("stall")
     assert first_stall(recorder.segments, config.build()) == (None if fired is None else fired.query)
 
@@ -195,6 +203,9 @@ def test_stall_chain_is_fitted_to_the_longest_stall_of_the_profile_per_count():
     profile = [((2, (0, 1, 2)), (1, (3, 4, 5, 6, 7))), ((2, (0, 1, 2, 3, 4)), (0, (5,)))]
     chain = config.fit_chain(profile, {"scale": (1.0, 2.0)})
     assert [(c.thresholds, c.default) for c in chain] == [({0: 2, 1: 10, 2: 10}, 10), ({0: 1, 1: 5, 2: 5}, 5)]
+    # a debounced stall keeps every limit above count 0 at its confirm at least, and its confirm
+    debounced = ProgressStallConfig(confirm=6).fit_chain(profile, {"scale": (1.0, 0.5)})
+    assert [(c.thresholds, c.confirm) for c in debounced] == [({0: 1, 1: 6, 2: 6}, 6)]
     assert config.fit_chain([], None) == ()
     with pytest.raises(
         ConfigError, match=re.escape("progress_stall.scale: every value must be a number > 0")

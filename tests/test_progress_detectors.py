@@ -54,6 +54,17 @@ def fired_at(detector, counts=None, confidences=None):
         ({"default": 3}, [1, None, 1, None, 1, 1], [5]),  # skip: gaps do not count
         ({"default": 3, "on_missing": "reset"}, [1, 1, 1, None, 1, 1], []),
         ({"default": 1, "enabled": False}, [1, 1, 1], []),
+        # confirm: a lower count is progress after that many readings in a row below the best
+        ({"thresholds": {2: 4, 1: 3}, "default": None, "confirm": 2}, [2, 2, 1, 2, 2], [4]),  # lone 1
+        ({"thresholds": {2: 4, 1: 3}, "default": None}, [2, 2, 1, 2, 2], []),  # (without: moved to 1)
+        ({"thresholds": {2: 4, 1: 3}, "default": None, "confirm": 2}, [2, 2, 1, 1, 1, 1], [5]),  # 1 from i=2
+        ({"thresholds": {2: 3, 1: 9}, "default": None, "confirm": 3}, [2, 2, 1, 1, 1], [3]),  # old limit runs
+        # the run counts at its highest count, 2 (not 1, whose limit is 10)
+        ({"thresholds": {2: 4, 1: 10}, "default": None, "confirm": 2}, [3, 2, 1, 2, 2, 2, 2], [5, 6]),
+        ({"default": 2, "confirm": 2}, [5, 4, 3, 2, 1, 0], []),  # the 3 confirming 4 starts the next run
+        ({"default": 4, "confirm": 2}, [3, 2, None, 2, 3, 3, 3], [6]),  # a gap does not break a run
+        ({"default": 4, "confirm": 2, "on_missing": "reset"}, [3, 2, None, 2, 2, 2, 2, 2], [7]),
+        ({"default": 2, "confirm": 2}, [0, 0, 0], [2]),  # nothing below 0: its limit alone
     ],
 )
 def test_progress_stall_rule_table(kwargs, counts, fires):
@@ -78,6 +89,50 @@ def test_progress_stall_never_fires_while_a_new_low_comes_every_t_queries(platea
     assert fired_at(ProgressStall(default=limit), counts) == []
 
 
+@given(
+    st.lists(st.integers(1, 6), min_size=1, max_size=20),
+    st.integers(1, 8),
+    st.integers(1, 4),
+    st.lists(st.booleans(), max_size=200),
+)
+def test_a_debounced_stall_never_fires_within_its_progress_bound(plateaus, spare, confirm, gaps):
+    """New lows at least every ``min(T) - confirm + 1`` readings (gaps between them skipped):
+    never fires, as ``progress_bounds`` promises."""
+    config = ProgressStallConfig(default=confirm - 1 + spare, confirm=confirm)
+    plateau = config.progress_bounds()["max_plateau"]
+    assert plateau == spare
+    counts, level = [], 64
+    for length in plateaus:
+        level -= 1
+        counts += [level] * min(length, plateau)
+    gapped = [c for i, c in enumerate(counts) for c in ([None, c] if i < len(gaps) and gaps[i] else [c])]
+    assert fired_at(config.build(), gapped) == []
+
+
+@given(st.lists(st.integers(0, 4), max_size=40), st.integers(1, 4), st.integers(4, 8))
+def test_the_debounced_stall_follows_its_rule_on_any_counts(counts, confirm, limit):
+    """Against the rule written out plainly: a run of ``confirm`` readings below the best makes the
+    run's highest count the best, its clock started at the run's first reading, and what follows
+    the run's last reading at that count begins the next run; anything else ticks the clock of the
+    best count."""
+    expected, best, since, run = [], None, 0, []
+    for c in counts:
+        if best is None:
+            best, since = c, 1
+        elif c < best:
+            run.append(c)
+            if len(run) == confirm:
+                best, since = max(run), confirm
+                run = run[len(run) - run[::-1].index(best) :]  # what follows its last highest reading
+            else:
+                since += 1
+        else:
+            run, since = [], since + 1
+        expected.append(since > limit)
+    det = ProgressStall(default=limit, confirm=confirm)
+    assert [det.update(i, Plan(count=c)) is not None for i, c in enumerate(counts)] == expected
+
+
 @given(st.integers(0, 64), st.integers(1, 12), st.integers(0, 20))
 def test_progress_stall_fires_at_the_reading_after_t(count, limit, extra):
     counts = [count] * (limit + 1 + extra)
@@ -91,6 +146,7 @@ def test_progress_stall_fires_at_the_reading_after_t(count, limit, extra):
         ({"thresholds": {1: 0}}, "thresholds[1]: must be an integer >= 1, actual value: 0"),
         ({"thresholds": {-1: 3}}, "thresholds: must be an integer >= 0, actual value: -1"),
         ({"on_missing": "hold"}, "on_missing: must be one of skip, reset, actual value: 'hold'"),
+        ({"confirm": 0}, "confirm: must be an integer >= 1, actual value: 0"),
     ],
 )
 def test_progress_stall_bad_parameters(kwargs, message):
@@ -107,6 +163,16 @@ def test_progress_stall_bad_parameters(kwargs, message):
         ),
         ({"thresholds": {"99": 3}}, "thresholds: Value error, count 99 must be in [0, 64]"),
         ({"default": 0}, "default: Input should be greater than or equal to 1, actual value: 0"),
+        ({"confirm": 0}, "confirm: Input should be greater than or equal to 1, actual value: 0"),
+        (
+            {"thresholds": {"2": 12, "1": 2}, "default": None, "confirm": 3},
+            "progress_stall.confirm: a lower count needs 3 readings, more than the limits {1: 2} allow",
+        ),
+        (
+            {"default": 2, "confirm": 3},
+            "progress_stall.confirm: a lower count needs 3 readings, more than the limits "
+            "{'default': 2} allow",
+        ),
     ],
 )
 def test_progress_stall_config_errors(data, message):
@@ -276,6 +342,7 @@ def test_plan_count_confidence_is_data_but_not_part_of_the_answer():
         ProgressStall(),
         ProgressStall({1: 3, 2: 5}, default=None, on_missing="reset"),
         ProgressStall(default=2),
+        ProgressStall({2: 6, 1: 4}, default=None, confirm=3),
         DebouncedCountRegression(),
         DebouncedCountRegression(4, smooth=1, drop=2, on_missing="reset"),
         CountConfidence(),

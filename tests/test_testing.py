@@ -43,6 +43,11 @@ CONFIGS = {
         ],
         rewind={"max_rewinds": 1, "cooldown": 2, "steps": 2},
     ),
+    "debounced-stall": MonitorConfig(
+        detectors=[
+            {"type": "progress_stall", "thresholds": {"2": 8, "1": 5, "0": 1}, "default": 9, "confirm": 3}
+        ]
+    ),
     **{f"only-{name}": MonitorConfig(detectors=[{"type": name}]) for name in DETECTORS},
 }
 

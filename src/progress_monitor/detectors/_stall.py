@@ -6,7 +6,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, ClassVar, Literal, cast
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from progress_monitor._errors import ConfigError, StateError
 from progress_monitor._plan import MAX_COUNT, Plan
@@ -37,9 +37,17 @@ class ProgressStall:
     clock; only a new low does. This is the failure the count-regression rules cannot see: a failed
     grasp after which the model keeps writing the same count.
 
+    With ``confirm = K > 1`` a lower count is progress only once ``K`` readings in a row are below
+    the best count (a debounced count): a single flicker to a lower count (1 among 2s while the
+    gripper closes) does not move the detector to the lower count's limit. The readings of the run
+    count at the highest count among them, from the first of them; until the run is long enough
+    they also count at the old best, whose limit still applies. The run's readings after its last
+    one at that highest count (already lower) begin the next run.
+
     Args:
         thresholds: count -> the most queries allowed at that best count (each >= 1).
         default: the limit for counts not in ``thresholds`` (``None``: never fire at them).
+        confirm: readings in a row below the best count that make a new low (>= 1; 1: the first).
         on_missing: what a query without a count does (see :data:`MissingPolicy`).
         enabled: a disabled detector records nothing and never fires.
         name: the name reported in anomalies.
@@ -48,27 +56,44 @@ class ProgressStall:
         >>> det = ProgressStall({1: 3}, default=None)
         >>> [det.update(i, Plan(count=c)) is not None for i, c in enumerate([2, 2, 2, 2, 2, 1, 2, 1, 1])]
         [False, False, False, False, False, False, False, False, True]
+        >>> det = ProgressStall({2: 4, 1: 3}, default=None, confirm=2)  # the lone 1 is not progress
+        >>> [det.update(i, Plan(count=c)) is not None for i, c in enumerate([2, 2, 1, 2, 2])]
+        [False, False, False, False, True]
     """
 
-    __slots__ = ("_best", "_since", "_start", "default", "enabled", "name", "on_missing", "thresholds")
+    __slots__ = (
+        "_best",
+        "_pending",
+        "_since",
+        "_start",
+        "confirm",
+        "default",
+        "enabled",
+        "name",
+        "on_missing",
+        "thresholds",
+    )
 
     def __init__(
         self,
         thresholds: Mapping[int, int] | None = None,
         *,
         default: int | None = 30,
+        confirm: int = 1,
         on_missing: MissingPolicy = "skip",
         enabled: bool = True,
         name: str = "progress_stall",
     ) -> None:
         self.thresholds = _thresholds(thresholds)
         self.default = None if default is None else check_int("default", default, 1)
+        self.confirm = check_int("confirm", confirm, 1)
         self.on_missing = check_missing_policy(on_missing)
         self.enabled = bool(enabled)
         self.name = name
         self._best: int | None = None
         self._since = 0
         self._start = 0
+        self._pending: list[tuple[int, int]] = []  # (step, count) of the run below the best so far
 
     def limit(self, count: int) -> int | None:
         """``T(count)``: the queries allowed at best count ``count`` (``None``: no limit)."""
@@ -76,7 +101,7 @@ class ProgressStall:
 
     def reset(self) -> None:
         """Forget the best count."""
-        self._best, self._since, self._start = None, 0, 0
+        self._best, self._since, self._start, self._pending = None, 0, 0, []
 
     def update(self, step: int, plan: Plan | None) -> Anomaly | None:
         """Record the count of ``plan`` (if any) and check the limit."""
@@ -87,13 +112,29 @@ class ProgressStall:
             if self.on_missing == "reset":
                 self.reset()
             return None
-        lowered = self._best is None or count < self._best
-        if lowered:
-            self._best, self._since, self._start = count, 0, step
-        best = count if lowered else self._best
-        self._since += 1
-        self._note(step, count, lowered)
-        limit = None if best is None else self.limit(best)
+        if self._best is None or (count < self._best and self.confirm == 1):  # the first, or a new low
+            self._best, self._since, self._start = count, 1, step
+            self._note(step, (step,))
+        elif count < self._best:
+            self._pending.append((step, count))
+            if len(self._pending) >= self.confirm:  # a new low: its run's readings count at it
+                run = self._pending
+                steps = tuple(s for s, _ in run)
+                top = max(c for _, c in run)
+                after = max(i for i, (_, c) in enumerate(run) if c == top) + 1
+                # the readings after the run's last one at its highest count start the next run
+                self._best, self._since, self._start, self._pending = top, len(steps), steps[0], run[after:]
+                self._note(step, steps)
+            else:
+                self._since += 1
+                self._note(step, None)
+        else:
+            if self._pending:
+                self._pending = []
+            self._since += 1
+            self._note(step, None)
+        best = self._best
+        limit = self.limit(best)
         if limit is None or self._since <= limit:
             return None
         return Anomaly(
@@ -103,25 +144,28 @@ class ProgressStall:
             f"{self._since} queries (since step {self._start}; limit {limit})",
         )
 
-    def _note(self, step: int, count: int, lowered: bool) -> None:
-        """Called after each reading (``lowered``: it set a new best count); for subclasses."""
+    def _note(self, step: int, new_low: tuple[int, ...] | None) -> None:
+        """Called after each reading; ``new_low``: the steps of the readings at the new best count
+        it set (the reading's own step last), ``None``: it set none. For subclasses."""
 
     def state_dict(self) -> dict[str, Any]:
-        """The best count and its clock, as plain data."""
-        return {"best": self._best, "since": self._since, "start": self._start}
+        """The best count, its clock and the unconfirmed run below it, as plain data."""
+        pending = [list(p) for p in self._pending]
+        return {"best": self._best, "since": self._since, "start": self._start, "pending": pending}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict` output."""
+        """Restore :meth:`state_dict` output (a state saved before ``confirm`` existed has no run)."""
         try:
             best = None if state["best"] is None else int(state["best"])
             since, start = int(state["since"]), int(state["start"])
+            pending = [(int(s), int(c)) for s, c in state.get("pending", ())]
         except (KeyError, TypeError, ValueError) as err:
             raise StateError(f"{self.name}: bad saved state: {err!r}") from None
-        self._best, self._since, self._start = best, since, start
+        self._best, self._since, self._start, self._pending = best, since, start, pending
 
     def __repr__(self) -> str:
         return (
-            f"ProgressStall(thresholds={self.thresholds}, default={self.default}, "
+            f"ProgressStall(thresholds={self.thresholds}, default={self.default}, confirm={self.confirm}, "
             f"on_missing={self.on_missing!r}, enabled={self.enabled}, name={self.name!r})"
         )
 
@@ -137,8 +181,10 @@ class StallRecorder(ProgressStall):
 
     __slots__ = ("_segments",)
 
-    def __init__(self, *, on_missing: MissingPolicy = "skip", name: str = "stall_recorder") -> None:
-        super().__init__(default=None, on_missing=on_missing, name=name)
+    def __init__(
+        self, *, confirm: int = 1, on_missing: MissingPolicy = "skip", name: str = "stall_recorder"
+    ) -> None:
+        super().__init__(default=None, confirm=confirm, on_missing=on_missing, name=name)
         self._segments: list[tuple[int, list[int]]] = []
 
     @property
@@ -151,10 +197,12 @@ class StallRecorder(ProgressStall):
         self.reset()
         self._segments = []
 
-    def _note(self, step: int, count: int, lowered: bool) -> None:
-        if lowered:
-            self._segments.append((count, []))
-        self._segments[-1][1].append(step)
+    def _note(self, step: int, new_low: tuple[int, ...] | None) -> None:
+        if new_low is None:
+            self._segments[-1][1].append(step)
+        else:  # the run's earlier readings stay in the segment before too: they counted there
+            assert self._best is not None
+            self._segments.append((self._best, list(new_low)))
 
 
 def first_stall(segments: StallSegments, detector: ProgressStall) -> int | None:
@@ -180,7 +228,9 @@ class ProgressStallConfig(DetectorConfig):
 
     Calibration *fits* this detector: from a profile of successful rollouts it takes, per count,
     the longest time a success spent at that best count, ``m_c``, and searches the chain
-    ``T_c = ceil(scale * m_c)`` over ``scale`` (``default`` becomes the largest ``T_c``).
+    ``T_c = ceil(scale * m_c)`` over ``scale`` (``default`` becomes the largest ``T_c``). With
+    ``confirm > 1`` the profile is recorded with the same debouncing and every ``T_c`` of a count
+    above 0 is at least ``confirm`` (a lower count must be able to confirm before the limit).
 
     Example:
         >>> ProgressStallConfig(thresholds={"1": 12}, default=20).build().limit(1)
@@ -190,6 +240,7 @@ class ProgressStallConfig(DetectorConfig):
     type: Literal["progress_stall"] = "progress_stall"
     thresholds: dict[int, int] = Field(default_factory=dict, description="count -> queries allowed")
     default: int | None = Field(30, ge=1, description="queries allowed at other counts; None: no limit")
+    confirm: int = Field(1, ge=1, le=1000, description="readings in a row below the best that make a new low")
     on_missing: MissingPolicy = "skip"
 
     label: ClassVar[str] = "stall"
@@ -208,24 +259,43 @@ class ProgressStallConfig(DetectorConfig):
                 raise ValueError(f"the limit of count {count} must be >= 1, actual value: {limit}")
         return dict(sorted(value.items()))
 
+    @model_validator(mode="after")
+    def _confirm_fits_the_limits(self) -> ProgressStallConfig:
+        short = {c: t for c, t in self._lowerable_limits().items() if t < self.confirm}
+        if short:
+            why = f"a lower count needs {self.confirm} readings, more than the limits {short} allow"
+            raise ConfigError("progress_stall.confirm", self.confirm, why)
+        return self
+
+    def _lowerable_limits(self) -> dict[int | str, int]:
+        """The limits of the counts a lower count can follow (all but 0; ``default`` as ``"default"``)."""
+        out: dict[int | str, int] = {c: t for c, t in self.thresholds.items() if c > 0}
+        if self.default is not None:
+            out["default"] = self.default
+        return out
+
     def build(self) -> ProgressStall:
         """The detector."""
         return ProgressStall(
             self.thresholds,
             default=self.default,
+            confirm=self.confirm,
             on_missing=self.on_missing,
             enabled=self.enabled,
             name=self.detector_name,
         )
 
     def progress_bounds(self) -> dict[str, int]:
-        """A new lowest count at least every ``min(T)`` queries never fires."""
-        limits = [*self.thresholds.values(), *(() if self.default is None else (self.default,))]
+        """A new lowest count at least every ``min(T) - confirm + 1`` queries never fires (the
+        readings that confirm a new low also count at the old one; count 0's own limit whole)."""
+        limits = [t - self.confirm + 1 for t in self._lowerable_limits().values()]
+        if 0 in self.thresholds:
+            limits.append(self.thresholds[0])
         return {"max_plateau": min(limits)} if limits else {}
 
     def recorder(self) -> StallRecorder:
-        """The recorder calibration replays (same missing-reading policy)."""
-        return StallRecorder(on_missing=self.on_missing)
+        """The recorder calibration replays (same debouncing and missing-reading policy)."""
+        return StallRecorder(confirm=self.confirm, on_missing=self.on_missing)
 
     def first_firing(self, segments: StallSegments) -> int | None:
         """Where this configuration first fires on recorded segments."""
@@ -248,7 +318,9 @@ class ProgressStallConfig(DetectorConfig):
             return ()
         chain: list[ProgressStallConfig] = []
         for scale in sorted(set(scales), reverse=True):
-            limits = {c: max(1, math.ceil(scale * m - 1e-9)) for c, m in longest.items()}
+            limits = {
+                c: max(self.confirm if c > 0 else 1, math.ceil(scale * m - 1e-9)) for c, m in longest.items()
+            }
             config = cast(
                 ProgressStallConfig, self.with_params(thresholds=limits, default=max(limits.values()))
             )
