@@ -469,3 +469,15 @@ def test_time_budget_never_fires_within_its_budget(queries, plans):
     det = TimeBudget(queries)
     fired = [i for i, p in enumerate(plans) if det.update(i, p) is not None]
     assert fired == list(range(queries, len(plans)))
+
+
+def test_a_stall_state_saved_before_confirm_loads_and_a_bad_run_is_refused():
+    from progress_monitor import StateError
+
+    det = ProgressStall({2: 4, 1: 3}, default=None, confirm=2)
+    det.load_state_dict({"best": 2, "since": 3, "start": 0})  # no "pending": saved before confirm
+    assert det.state_dict() == {"best": 2, "since": 3, "start": 0, "pending": []}
+    assert det.update(4, Plan(count=1)) is None  # the run begins; the clock at 2 ticks to 4
+    assert det.update(5, Plan(count=2)) is not None  # the run is broken: 5 queries at 2
+    with pytest.raises(StateError, match=re.escape("progress_stall: bad saved state")):
+        det.load_state_dict({"best": 2, "since": 3, "start": 0, "pending": [[4]]})
