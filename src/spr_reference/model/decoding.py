@@ -4,9 +4,9 @@ The prefix (image and instruction tokens) is run once. Then, at each step, the g
 keeps only the allowed tokens and the best one is taken (or, with ``temperature > 0``, one is
 drawn from the softmax of the allowed logits divided by the temperature, with the caller's seeded
 ``torch.Generator``: what :class:`~spr_reference.model.retry.SampledRetry` uses after a rewind);
-runs of forced tokens (field markers,
-``<row>``, ``<end>``) are appended without asking the network and fed together in the next
-call, so the number of network calls is the number of real choices.
+runs of forced tokens (field markers, ``<row>``, ``<end>``) are appended without asking the
+network and fed together in the next call, so the number of network calls is the number of real
+choices.
 
 :func:`decode_answer` also reports the probability the network gave the count it chose (the
 softmax over the allowed count tokens at that step); :func:`greedy_decode` returns the ids only.
