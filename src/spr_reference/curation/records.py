@@ -14,9 +14,10 @@ A JSONL record: ``row``, ``demo``, ``frame`` (source frame of the image), ``kind
 ``"rewind"``), ``step`` (index in its sequence), ``instruction``, ``text`` (the target answer,
 ``format_plan`` output), ``plan`` (``Plan.to_dict()``: the structured labels), ``actions`` (the
 ``K x 7`` chunk, also when the text leaves it out), ``action_valid`` (real rows of the chunk; the
-rest is padding) and ``meta`` (the episode's extras). When the demos have depth maps, ``plan.depth``
-(and the text's ``<DEPTH_START>...<DEPTH_END>`` sentence) holds the ``G * G`` depth codes of the
-record's frame (:mod:`spr_reference.curation.depth`); otherwise it is ``null``.
+rest is padding), ``meta`` (the episode's extras) and ``gripper_width`` (the distance between the
+fingers at the record's frame, metres; ``null`` when the demo has none). When the demos have
+depth maps, ``plan.depth`` (and the text's ``<DEPTH_START>...<DEPTH_END>`` sentence) holds the
+``G * G`` depth codes of the record's frame (:mod:`spr_reference.curation.depth`); otherwise it is ``null``.
 
 Shard ``s`` holds demos ``s * demos_per_shard .. (s + 1) * demos_per_shard - 1`` of the input. Each
 shard file is written to a temporary name and moved into place with ``os.replace``; the manifest is
@@ -242,6 +243,9 @@ def write_records(
                     "action_valid": rec.action_valid,
                     "actions": [list(row) for row in rec.actions],
                     "meta": episode.meta,
+                    "gripper_width": (
+                        None if episode.gripper_width is None else float(episode.gripper_width[rec.frame])
+                    ),
                 }
                 try:
                     lines.append(json.dumps(row, sort_keys=True))
@@ -332,6 +336,8 @@ class Record:
         actions: the ``(K, 7)`` float64 action chunk (padded past the episode end).
         meta: the episode's extras.
         wrist_image: the ``(H, W, 3)`` uint8 wrist frame, or ``None`` when none was stored.
+        gripper_width: the finger distance at the frame in metres, or ``None`` (none recorded, or
+            records written before the field existed).
     """
 
     image: NDArray[np.uint8] | None
@@ -346,6 +352,7 @@ class Record:
     actions: NDArray[np.float64]
     meta: dict[str, Any]
     wrist_image: NDArray[np.uint8] | None = None
+    gripper_width: float | None = None
 
 
 class RecordDataset:
@@ -407,6 +414,7 @@ class RecordDataset:
             actions=np.asarray(row["actions"], dtype=np.float64),
             meta=row["meta"],
             wrist_image=None if wrists is None else np.array(wrists[row["row"]]),
+            gripper_width=row.get("gripper_width"),
         )
 
 

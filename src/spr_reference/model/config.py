@@ -37,6 +37,11 @@ class ModelConfig(BaseModel):
         description="the wrist camera goes through the policy camera's CNN body (its own token "
         "projection and positions): about 0.4M parameters fewer than a CNN of its own",
     )
+    gripper_width: bool = Field(
+        False,
+        description="also read the gripper's opening (the distance between the fingers, metres) as "
+        "one prefix token: proprioception, the one state the images show least while a grasp closes",
+    )
     render_samples: int | None = Field(
         None,
         ge=0,

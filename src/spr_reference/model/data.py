@@ -42,6 +42,7 @@ class Sample:
         plan: the target plan; its ``actions`` are ignored (see ``actions``).
         actions: the continuous target action chunk ``(K, 7)``.
         wrist_image: optional wrist camera image ``(H, W, 3)`` uint8.
+        gripper_width: optional distance between the fingers at the frame, metres (proprioception).
         rewind: whether the sample comes from a reversed (rewind) demonstration.
         meta: free extras (demo id, frame) for messages.
     """
@@ -51,6 +52,7 @@ class Sample:
     plan: Plan
     actions: NDArray[np.float64]
     wrist_image: NDArray[np.uint8] | None = None
+    gripper_width: float | None = None
     rewind: bool = False
     meta: dict[str, Any] = field(default_factory=dict)
 
@@ -110,18 +112,25 @@ class ActionStats:
 
 
 def check_sample(
-    sample: Sample, *, depth_tokens: int, wrist: bool, render_samples: int | None = None
+    sample: Sample,
+    *,
+    depth_tokens: int,
+    wrist: bool,
+    render_samples: int | None = None,
+    gripper_width: bool = False,
 ) -> None:
-    """Check that ``sample`` carries what a model with ``depth_tokens`` depth codes (and a wrist
-    camera, if ``wrist``) learns from, in frames rendered as the model's are (``render_samples``).
+    """Check that ``sample`` carries what a model with ``depth_tokens`` depth codes (a wrist camera,
+    if ``wrist``; the gripper opening, if ``gripper_width``) learns from, in frames rendered as the
+    model's are (``render_samples``).
 
     A model without depth tokens ignores a sample's depth codes; a model with them needs exactly
     ``depth_tokens`` codes in every sample's plan. A sample's frames are rendered with
     ``sample.meta["render_samples"]`` multisamples (absent: the scene's own, ``None``).
 
     Raises:
-        ValueError: the number of depth codes differs, the wrist image is missing, or the frames'
-            multisamples differ; the message names the expected and the actual value.
+        ValueError: the number of depth codes differs, the wrist image or the gripper opening is
+            missing (or not finite), or the frames' multisamples differ; the message names the
+            expected and the actual value.
     """
     if depth_tokens:
         actual = 0 if sample.plan.depth is None else len(sample.plan.depth)
@@ -135,6 +144,12 @@ def check_sample(
         raise ValueError(
             "the model config has wrist: true but the sample has no wrist image "
             "(curate demos recorded with `spr collect --wrist`, without --no-wrist)"
+        )
+    if gripper_width and not (sample.gripper_width is not None and np.isfinite(sample.gripper_width)):
+        raise ValueError(
+            "the model config has gripper_width: true but the sample's gripper opening is "
+            f"{sample.gripper_width!r} (curate the demos again: records curated before 2026-12-25 "
+            "carry none; a source without finger positions gives none)"
         )
     recorded = sample.meta.get("render_samples")
     if recorded != render_samples:

@@ -58,9 +58,10 @@ def greedy_decode(
     wrist: torch.Tensor | None = None,
     *,
     follow: Sequence[int] | None = None,
+    gripper: torch.Tensor | None = None,
 ) -> list[int]:
     """The answer ids (``<bos>`` .. ``<eos>``) for one query (see :func:`decode_answer`)."""
-    return decode_answer(net, grammar, image, instruction, wrist, follow=follow).ids
+    return decode_answer(net, grammar, image, instruction, wrist, follow=follow, gripper=gripper).ids
 
 
 class _Blocks:
@@ -156,6 +157,7 @@ def decode_answer(
     follow: Sequence[int] | None = None,
     temperature: float = 0.0,
     generator: torch.Generator | None = None,
+    gripper: torch.Tensor | None = None,
 ) -> DecodedAnswer:
     """The answer ids (``<bos>`` .. ``<eos>``) for one query, and the count's probability.
 
@@ -169,6 +171,7 @@ def decode_answer(
             best token; the network runs exactly as in greedy decoding (for benchmarks).
         temperature: ``0`` (greedy, the default) or the temperature each choice is drawn at.
         generator: the seeded generator the draws take (required with ``temperature > 0``).
+        gripper: the finger distance ``(1,)`` in metres (``ModelConfig.gripper_width`` models).
 
     Returns:
         The ids (they always decode to a well-formed answer) and the count's probability
@@ -183,7 +186,9 @@ def decode_answer(
         raise ValueError("sampling (temperature > 0) needs a seeded torch.Generator")
     cache = net.new_cache(1)
     net.extend(
-        net.prefix(image, wrist, instruction[:, : net.config.max_instruction_tokens]), cache, full_prefix=True
+        net.prefix(image, wrist, instruction[:, : net.config.max_instruction_tokens], gripper),
+        cache,
+        full_prefix=True,
     )
     blocks = _Blocks(net, cache)
     state = grammar.start()

@@ -103,11 +103,14 @@ def reference_decode_answer(
     wrist: torch.Tensor | None = None,
     *,
     follow: Sequence[int] | None = None,
+    gripper: torch.Tensor | None = None,
 ) -> DecodedAnswer:
     """The answer ids and count probability, decoded as before the fast path (same arguments)."""
     cache = net.new_cache(1)
     net.extend(
-        net.prefix(image, wrist, instruction[:, : net.config.max_instruction_tokens]), cache, full_prefix=True
+        net.prefix(image, wrist, instruction[:, : net.config.max_instruction_tokens], gripper),
+        cache,
+        full_prefix=True,
     )
     state = grammar.start()
     ids, slots = [BOS], [state.slot()]

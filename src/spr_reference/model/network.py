@@ -1,6 +1,8 @@
 """The network: CNN image tokens + instruction tokens as a prefix, a causal decoder over the answer.
 
-Sequence layout: ``[image grid tokens][wrist grid tokens][instruction tokens][answer tokens]``.
+Sequence layout: ``[image grid tokens][wrist grid tokens][gripper token][instruction tokens][answer
+tokens]``; the wrist tokens only with ``ModelConfig.wrist``, the gripper token (the finger distance
+through a small MLP) only with ``ModelConfig.gripper_width``.
 The prefix attends to itself in full; answer tokens attend to the prefix and causally to earlier
 answer tokens. Each answer input adds a learned position and the grammar *slot* embedding (what
 is predicted next). The output head is tied to the token embedding. :class:`KVCache` holds keys
@@ -10,6 +12,7 @@ and values for incremental decoding.
 from __future__ import annotations
 
 import math
+from typing import Final
 
 import torch
 import torch.nn.functional as F
@@ -18,7 +21,10 @@ from torch import nn
 from spr_reference.model.config import ModelConfig
 from spr_reference.model.grammar import N_SLOTS
 
-__all__ = ["KVCache", "SPRNet", "prepare_images", "resize_uint8"]
+__all__ = ["GRIPPER_SCALE", "KVCache", "SPRNet", "prepare_images", "resize_uint8"]
+
+GRIPPER_SCALE: Final = 0.08
+"""The gripper input's unit in metres (the Panda's fully open finger distance): inputs are about ``0..1``."""
 
 
 def resize_uint8(images: torch.Tensor, size: int, batch: int = 256) -> torch.Tensor:
@@ -176,12 +182,24 @@ class SPRNet(nn.Module):
         nn.init.normal_(self.embed.weight, std=0.02)
         nn.init.normal_(self.slot.weight, std=0.02)
         init_scale(self)
+        self.gripper: nn.Sequential | None = None  # drawn last: the other parameters draw as before
+        if c.gripper_width:
+            self.gripper = nn.Sequential(nn.Linear(1, d), nn.GELU(), nn.Linear(d, d))
 
-    def prefix(self, images: torch.Tensor, wrist: torch.Tensor | None, instr: torch.Tensor) -> torch.Tensor:
-        """Prefix embeddings ``(B, P, d)`` of uint8 images ``(B, H, W, 3)`` and instruction ids ``(B, L)``."""
+    def prefix(
+        self,
+        images: torch.Tensor,
+        wrist: torch.Tensor | None,
+        instr: torch.Tensor,
+        gripper: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """Prefix embeddings ``(B, P, d)`` of uint8 images ``(B, H, W, 3)``, instruction ids ``(B, L)``
+        and, for a ``gripper_width`` model, finger distances ``(B,)`` in metres."""
         size = self.config.image_size
         if self.wrist is not None and wrist is None:
             raise ValueError("this model needs a wrist image (ModelConfig.wrist is true)")
+        if self.gripper is not None and gripper is None:
+            raise ValueError("this model needs the gripper opening (ModelConfig.gripper_width is true)")
         if self.wrist is not None and not isinstance(self.wrist, ConvEncoder):  # one CNN pass, both cameras
             both = self.image.body(torch.cat([prepare_images(images, size), prepare_images(wrist, size)]))
             own, theirs = both.split(images.shape[0])
@@ -190,6 +208,9 @@ class SPRNet(nn.Module):
             parts = [self.image(prepare_images(images, size)) + self.segment[0]]
             if self.wrist is not None:
                 parts.append(self.wrist(prepare_images(wrist, size)) + self.segment[1])
+        if self.gripper is not None and gripper is not None:
+            width = gripper.reshape(-1, 1).to(parts[0].dtype) / GRIPPER_SCALE
+            parts.append(self.gripper(width)[:, None])
         li = instr.shape[1]
         parts.append(self.embed(instr) + self.instr_pos[:li] + self.segment[2])
         return torch.cat(parts, dim=1)
@@ -212,6 +233,7 @@ class SPRNet(nn.Module):
         answer: torch.Tensor,
         slots: torch.Tensor,
         instr_valid: torch.Tensor | None = None,
+        gripper: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Teacher-forced logits ``(B, La, V)`` over the answer positions.
 
@@ -222,8 +244,9 @@ class SPRNet(nn.Module):
             answer: answer input ids ``(B, La)``, ``<bos>`` first.
             slots: slot ids ``(B, La)``.
             instr_valid: ``(B, Li)`` true where ``instr`` is not padding (default: all).
+            gripper: finger distances ``(B,)`` in metres (``gripper_width`` models only).
         """
-        prefix = self.prefix(images, wrist, instr)
+        prefix = self.prefix(images, wrist, instr, gripper)
         x = torch.cat([prefix, self.answer_embed(answer, slots)], dim=1)
         b, p, la = x.shape[0], prefix.shape[1], answer.shape[1]
         length = p + la
@@ -241,7 +264,8 @@ class SPRNet(nn.Module):
     def new_cache(self, batch: int = 1) -> KVCache:
         """An empty key-value cache long enough for a prefix and a full answer."""
         c = self.config
-        prefix = c.grid**2 + (c.wrist_grid**2 if c.wrist else 0) + c.max_instruction_tokens
+        cameras = c.grid**2 + (c.wrist_grid**2 if c.wrist else 0)
+        prefix = cameras + int(c.gripper_width) + c.max_instruction_tokens
         return KVCache(c.layers, batch, c.heads, prefix + c.max_answer_tokens, c.d_model // c.heads)
 
     def extend(self, x: torch.Tensor, cache: KVCache, *, full_prefix: bool = False) -> torch.Tensor:

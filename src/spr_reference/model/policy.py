@@ -31,7 +31,7 @@ from spr_reference.model.grammar import Grammar
 from spr_reference.model.network import resize_uint8
 from spr_reference.model.tokenizer import SPRTokenizer, token_to_bin
 
-__all__ = ["PRETRAINED", "SPROutput", "SPRPolicy", "pretrained_path", "read_answer"]
+__all__ = ["PRETRAINED", "SPROutput", "SPRPolicy", "gripper_width", "pretrained_path", "read_answer"]
 
 PRETRAINED: dict[str, tuple[str, ...]] = {
     "lift": ("full", "baseline", "no_rewind"),
@@ -43,6 +43,23 @@ PRETRAINED: dict[str, tuple[str, ...]] = {
 Files are ``<task>.safetensors`` (variant ``full``) and ``<task>-<variant>.safetensors``; a
 suite's multi-task model (``libero_object``) serves each of its tasks (``libero_object/3``).
 """
+
+
+def gripper_width(observation: Any) -> float:
+    """The distance between the fingers in metres, from ``observation.gripper_qpos`` (the Panda's
+    two finger joints: first minus second, as curation reads ``obs/gripper_qpos``).
+
+    Raises:
+        ValueError: the observation has no finite two-joint ``gripper_qpos``.
+    """
+    qpos = getattr(observation, "gripper_qpos", None)
+    fingers = None if qpos is None else np.asarray(qpos, dtype=np.float64).reshape(-1)
+    if fingers is None or fingers.shape != (2,) or not np.all(np.isfinite(fingers)):
+        raise ValueError(
+            "this model reads the gripper opening (ModelConfig.gripper_width): the observation needs "
+            f"gripper_qpos, two finite finger positions, actual value: {qpos!r}"
+        )
+    return float(fingers[0] - fingers[1])
 
 
 def pretrained_path(task: str = "lift", variant: str = "full") -> Path:
@@ -173,8 +190,8 @@ class SPRPolicy:
         """Answer one query.
 
         Args:
-            observation: an object with ``image`` (and ``wrist_image`` for wrist models), or
-                the ``(H, W, 3)`` uint8 image itself.
+            observation: an object with ``image`` (and ``wrist_image`` for wrist models,
+                ``gripper_qpos`` for ``gripper_width`` models), or the ``(H, W, 3)`` uint8 image itself.
             instruction: the instruction (the task's, or the rewind instruction).
             temperature: ``0`` decodes greedily (the default); above, each choice is drawn at
                 that temperature from ``generator`` (see :func:`decode_answer`).
@@ -193,6 +210,9 @@ class SPRPolicy:
                     "the observation has no wrist image, which this model needs (EnvConfig(wrist=True))"
                 )
             wrist = self._image(wrist_image)
+        gripper = None
+        if self.checkpoint.config.gripper_width:
+            gripper = torch.tensor([gripper_width(observation)])
         instr = torch.tensor([self.tokenizer.text_ids(instruction) or [0]])
         ids, count_probability = decode_answer(
             self.net,
@@ -202,6 +222,7 @@ class SPRPolicy:
             wrist,
             temperature=temperature,
             generator=generator,
+            gripper=gripper,
         )
         text, plan = read_answer(self.tokenizer, self.decoder, ids, count_probability)
         actions = np.asarray(plan.actions if plan.actions else np.zeros((0, 7)), dtype=np.float64)

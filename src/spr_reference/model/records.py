@@ -5,7 +5,8 @@ bins of the dataset's own q01/q99 statistics, so the adapter takes the continuou
 structured labels (``Record.actions``, or ``plan.actions`` in older folders) and keeps the rest
 of the plan as the target: the count, subtasks, trajectory and, when the demos were recorded with
 depth (``spr collect --depth``, ``spr curate --depth-grid G``), the ``G * G`` depth codes. The wrist
-frame (``spr collect --wrist``) becomes ``Sample.wrist_image`` when the folder stores one.
+frame (``spr collect --wrist``) becomes ``Sample.wrist_image`` when the folder stores one, and the
+record's finger distance ``Sample.gripper_width``.
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ def samples_from_records(path: str | Path) -> Iterator[Sample]:
         yield Sample(
             image=np.asarray(rec.image, dtype=np.uint8),
             wrist_image=None if wrist is None else np.asarray(wrist, dtype=np.uint8),
+            gripper_width=getattr(rec, "gripper_width", None),
             instruction=rec.instruction,
             plan=plan,
             actions=np.asarray(actions, dtype=np.float64),

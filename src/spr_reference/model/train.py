@@ -8,6 +8,9 @@ batches an uninterrupted one would. Checkpoints go to ``<out>/checkpoints/step-N
 A resumed run keeps the ``metrics.jsonl`` records up to its checkpoint's step (rewritten
 atomically at each validation) and removes temporary files a killed run left; a run that must not
 resume (``resume=False``) refuses a folder that already holds one, so two runs never mix.
+
+Over 400 lines: encoding, the loss, validation and the resumable loop are one run's contract
+(what a checkpoint's step means, which batches it saw); split apart, resuming would span files.
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ class EncodedSet:
 
     images: torch.Tensor
     wrist: torch.Tensor | None
+    gripper: torch.Tensor | None
     instructions: list[list[int]]
     answers: list[list[int]]
     slots: list[list[int]]
@@ -78,6 +82,7 @@ class EncodedSet:
         return {
             "images": self.images[idx],
             "wrist": None if self.wrist is None else self.wrist[idx],
+            "gripper": None if self.gripper is None else self.gripper[idx],
             "instr": instr,
             "instr_valid": instr != PAD,
             "inputs": answers[:, :-1],
@@ -95,6 +100,7 @@ def encode_samples(
     variant: str,
     *,
     wrist: bool = False,
+    gripper_width: bool = False,
     image_size: int | None = None,
     render_samples: int | None = None,
 ) -> EncodedSet:
@@ -107,7 +113,8 @@ def encode_samples(
     instructions, answers, slots, choices, rewind = [], [], [], [], []
     for n, s in enumerate(samples):
         try:
-            check_sample(s, depth_tokens=spec.depth_tokens, wrist=wrist, render_samples=render_samples)
+            check_sample(s, depth_tokens=spec.depth_tokens, wrist=wrist, render_samples=render_samples,
+                         gripper_width=gripper_width)  # fmt: skip
             plan = variant_plan(s.plan, variant, depth=spec.depth_tokens > 0)
             bins = None
             if spec.chunk:
@@ -129,12 +136,23 @@ def encode_samples(
     if image_size is not None:
         images = resize_uint8(images, image_size)
         wrist_images = None if wrist_images is None else resize_uint8(wrist_images, image_size)
-    return EncodedSet(images, wrist_images, instructions, answers, slots, choices, rewind)
+    gripper = (
+        torch.tensor([float(s.gripper_width or 0.0) for s in samples], dtype=torch.float32)
+        if gripper_width
+        else None
+    )
+    return EncodedSet(images, wrist_images, gripper, instructions, answers, slots, choices, rewind)
 
 
 def _loss(net: SPRNet, batch: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
     logits = net(
-        batch["images"], batch["wrist"], batch["instr"], batch["inputs"], batch["slots"], batch["instr_valid"]
+        batch["images"],
+        batch["wrist"],
+        batch["instr"],
+        batch["inputs"],
+        batch["slots"],
+        batch["instr_valid"],
+        batch.get("gripper"),
     )
     choice = batch["choice"]
     loss = F.cross_entropy(logits[choice], batch["targets"][choice])
@@ -309,6 +327,7 @@ def train(
         stats,
         config.variant,
         wrist=model_config.wrist,
+        gripper_width=model_config.gripper_width,
         image_size=model_config.image_size,
         render_samples=model_config.render_samples,
     )
