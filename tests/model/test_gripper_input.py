@@ -117,6 +117,16 @@ def test_training_refuses_samples_without_the_width(records_dir: Path, tmp_path:
         train(load_samples(records_dir), tiny_train_config(model=GRIPPER), tmp_path, log=lambda _: None)
 
 
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), "0.04", True, [0.04]])
+def test_training_refuses_a_malformed_width_naming_it(
+    gripper_records: Path, tmp_path: Path, bad: object
+) -> None:
+    samples = load_samples(gripper_records)
+    samples[3] = replace(samples[3], gripper_width=bad)  # type: ignore[arg-type]
+    with pytest.raises(ModelError, match=r"sample 3 .* gripper opening is"):
+        train(samples, tiny_train_config(model=GRIPPER), tmp_path, log=lambda _: None)
+
+
 def test_a_gripper_model_trains_exports_and_answers_from_the_finger_joints(
     gripper_records: Path, tmp_path: Path
 ) -> None:

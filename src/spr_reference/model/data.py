@@ -145,7 +145,9 @@ def check_sample(
             "the model config has wrist: true but the sample has no wrist image "
             "(curate demos recorded with `spr collect --wrist`, without --no-wrist)"
         )
-    if gripper_width and not (sample.gripper_width is not None and np.isfinite(sample.gripper_width)):
+    width = sample.gripper_width
+    number = isinstance(width, (int, float, np.floating)) and not isinstance(width, bool)
+    if gripper_width and not (number and np.isfinite(width)):
         raise ValueError(
             "the model config has gripper_width: true but the sample's gripper opening is "
             f"{sample.gripper_width!r} (curate the demos again: records curated before 2026-12-25 "
