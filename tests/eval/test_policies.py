@@ -74,7 +74,10 @@ def test_a_suite_task_uses_its_own_checkpoint_before_the_suite_model(tmp_path: P
     ("name", "message"),
     [
         ("gpt", "unknown policy 'gpt' in 'gpt'; valid base names: baseline, expert, no-rewind, spr"),
-        ("spr+fast", "unknown policy modifier 'fast' in 'spr+fast'; valid modifiers: monitor, no-monitor"),
+        (
+            "spr+fast",
+            "unknown policy modifier 'fast' in 'spr+fast'; valid modifiers: home, monitor, no-monitor",
+        ),
     ],
 )
 def test_unknown_names_list_the_valid_ones(ckpts: Path, name: str, message: str) -> None:
@@ -127,7 +130,7 @@ def test_an_unknown_modifier_lists_the_monitor_configs(ckpts: Path) -> None:
     with pytest.raises(
         PolicyUnavailableError,
         match=re.escape(
-            "unknown policy modifier 'cal' in 'spr+cal'; valid modifiers: monitor, no-monitor, "
+            "unknown policy modifier 'cal' in 'spr+cal'; valid modifiers: home, monitor, no-monitor, "
             "retry-sample, reverse-replay; monitor configs: mine, paper, sprvla"
         ),
     ):
@@ -175,6 +178,55 @@ def test_retry_sample_without_a_rewinding_checkpoint_policy_is_refused(
     ckpts: Path, name: str, has: str
 ) -> None:
     message = f"policy {name!r}: +retry-sample needs a checkpoint policy with a monitor in rewind "
+    with pytest.raises(PolicyUnavailableError, match=re.escape(message) + ".*" + re.escape(has)):
+        resolve_policy(name, "lift", checkpoints=ckpts)
+
+
+def test_home_drives_a_monitored_checkpoint_home_in_its_env(ckpts: Path) -> None:
+    from progress_monitor import MonitorConfig
+    from spr_reference.expert.home import HomeRewind
+    from spr_reference.model.retry import SampledRetry
+
+    stall = MonitorConfig(detectors=[{"type": "progress_stall"}], rewind={"instruction": "go home"})
+    spec = resolve_policy("spr+stall+home", "lift", checkpoints=ckpts, monitor_configs={"stall": stall})
+    assert (spec.home_rewind, spec.retry_temperature, spec.monitor_mode) == (True, None, "instruction")
+    assert spec.resolved == (
+        "full checkpoint lift.safetensors, monitor (rewind), config stall, "
+        "rewinds driven to the start pose by a pose controller"
+    )
+    assert spec.to_dict()["home_rewind"] is True
+
+    class Bare:
+        def reset(self) -> None:
+            pass
+
+    bare, env = Bare(), object()
+    wrapped = spec.episode_policy(bare, seed=3, env=env)
+    assert isinstance(wrapped, HomeRewind) and wrapped.policy is bare and wrapped.env is env
+    assert wrapped.rewind_instruction == "go home"
+    message = "policy 'spr+stall+home': +home drives the arm in its env"
+    with pytest.raises(ValueError, match=re.escape(message)):
+        spec.episode_policy(bare, seed=3)
+    # with +retry-sample too: the sampled retry inside, the controller outside
+    both = resolve_policy(
+        "spr+stall+retry-sample+home", "lift", checkpoints=ckpts, monitor_configs={"stall": stall}
+    ).episode_policy(bare, seed=3, env=env)
+    assert isinstance(both, HomeRewind) and isinstance(both.policy, SampledRetry)
+    plain = resolve_policy("spr+stall", "lift", checkpoints=ckpts, monitor_configs={"stall": stall})
+    assert plain.home_rewind is False
+
+
+@pytest.mark.parametrize(
+    ("name", "has"),
+    [
+        ("spr+no-monitor+home", "no monitor"),
+        ("spr+home+reverse-replay", "monitor (reverse replay)"),
+        ("baseline+home", "no monitor"),
+        ("expert+home", "monitor (rewind) and is the expert"),
+    ],
+)
+def test_home_without_a_rewinding_checkpoint_policy_is_refused(ckpts: Path, name: str, has: str) -> None:
+    message = f"policy {name!r}: +home needs a checkpoint policy with a monitor in rewind "
     with pytest.raises(PolicyUnavailableError, match=re.escape(message) + ".*" + re.escape(has)):
         resolve_policy(name, "lift", checkpoints=ckpts)
 

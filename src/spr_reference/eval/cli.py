@@ -39,10 +39,10 @@ def parse_monitor_configs(items: list[str]) -> dict[str, Any]:
     """
     from progress_monitor import ConfigError
     from progress_monitor.cli import config_argument
-    from spr_reference.eval.policies import BASE_POLICIES, MODIFIERS, RETRY_MODIFIERS
+    from spr_reference.eval.policies import BASE_POLICIES, HOME_MODIFIER, MODIFIERS, RETRY_MODIFIERS
 
     out: dict[str, Any] = {}
-    reserved = {*MODIFIERS, *RETRY_MODIFIERS, *BASE_POLICIES}
+    reserved = {*MODIFIERS, *RETRY_MODIFIERS, HOME_MODIFIER, *BASE_POLICIES}
     for item in items:
         name, sep, spec = item.partition("=")
         if not sep:

@@ -216,7 +216,7 @@ def run_job(job: EpisodeJob, *, hooks: Sequence[StepHook] = ()) -> dict[str, Any
         else:
             if spec.model_key not in _POLICIES:
                 _POLICIES[spec.model_key] = spec.build_policy(env)
-            policy = spec.episode_policy(_POLICIES[spec.model_key], seed=job.seed, preset=job.preset)
+            policy = spec.episode_policy(_POLICIES[spec.model_key], seed=job.seed, preset=job.preset, env=env)
         if job.init_states == "fresh":
             record["init_seed"] = FRESH_EVAL_SEED + job.episode
             init_state: Any = env.sample_init_state(record["init_seed"])

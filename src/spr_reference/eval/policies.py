@@ -20,7 +20,11 @@ For example ``baseline+reverse-replay`` or ``expert+no-monitor``. ``+retry-sampl
 policy, not the monitor: a checkpoint policy that answers greedily until its first rewind and
 samples its answers (temperature 1, seeded with the episode's seed) from then on
 (:class:`~spr_reference.model.retry.SampledRetry`), so the retry does not replay the plan that
-failed; it needs a monitor in rewind mode (``spr+cal_stall+retry-sample``).
+failed; it needs a monitor in rewind mode (``spr+cal_stall+retry-sample``). ``+home`` changes how
+the arm goes back: the policy answers every query as before, but under the rewind instruction its
+chunk is replaced by a pose controller's that drives the arm to its start pose, position and turn
+(:class:`~spr_reference.expert.home.HomeRewind`); it also needs a checkpoint policy with a monitor
+in rewind mode (``spr+cal_app+home``).
 
 A modifier may also name a **monitor config**: a preset (``+paper``, ``+sprvla``) or a config given
 to ``spr eval --monitor-config NAME=cfg.json`` (any :class:`~progress_monitor.MonitorConfig` JSON,
@@ -53,6 +57,7 @@ from spr_reference.model.checkpoint_files import checkpoint_filename, find_check
 
 __all__ = [
     "BASE_POLICIES",
+    "HOME_MODIFIER",
     "MODIFIERS",
     "RETRY_MODIFIERS",
     "PolicySpec",
@@ -80,6 +85,10 @@ MODIFIERS: Final[dict[str, MonitorMode | None]] = {
 
 RETRY_MODIFIERS: Final[dict[str, float]] = {"retry-sample": 1.0}
 """``+modifier`` -> the temperature the policy's answers take after the first rewind."""
+
+HOME_MODIFIER: Final = "home"
+"""``+home``: rewinds driven to the start pose by a pose controller
+(:class:`~spr_reference.expert.home.HomeRewind`)."""
 
 
 class PolicyUnavailableError(LookupError):
@@ -122,6 +131,7 @@ class PolicySpec:
         config: that config (``None``: the run's preset).
         retry_temperature: the temperature of the answers after the first rewind (``None``:
             greedy throughout; see ``+retry-sample``).
+        home_rewind: rewind chunks come from the pose controller of ``+home``.
     """
 
     name: str
@@ -134,6 +144,7 @@ class PolicySpec:
     monitor: str | None = None
     config: MonitorConfig | None = None
     retry_temperature: float | None = None
+    home_rewind: bool = False
 
     @property
     def model_key(self) -> str:
@@ -150,21 +161,34 @@ class PolicySpec:
 
         return SPRPolicy.from_checkpoint(self.checkpoint, threads=1)
 
-    def episode_policy(self, policy: Any, *, seed: int, preset: str = "paper") -> Any:
-        """``policy`` as one episode with ``seed`` plays it: wrapped in
-        :class:`~spr_reference.model.retry.SampledRetry` for ``+retry-sample``, else itself."""
-        if self.retry_temperature is None:
-            return policy
-        from spr_reference.model.retry import SampledRetry
+    def episode_policy(self, policy: Any, *, seed: int, preset: str = "paper", env: Any = None) -> Any:
+        """``policy`` as one episode with ``seed`` in ``env`` plays it: wrapped in
+        :class:`~spr_reference.model.retry.SampledRetry` for ``+retry-sample`` and in
+        :class:`~spr_reference.expert.home.HomeRewind` for ``+home`` (which needs ``env``), else itself.
 
+        Raises:
+            ValueError: ``+home`` without an ``env``.
+        """
+        if self.retry_temperature is None and not self.home_rewind:
+            return policy
         config = self.monitor_config(preset)
-        assert config is not None  # resolve_policy refuses a retry without a rewinding monitor
-        return SampledRetry(
-            policy,
-            rewind_instruction=config.rewind.instruction,
-            temperature=self.retry_temperature,
-            seed=seed,
-        )
+        assert config is not None  # resolve_policy refuses these without a rewinding monitor
+        if self.retry_temperature is not None:
+            from spr_reference.model.retry import SampledRetry
+
+            policy = SampledRetry(
+                policy,
+                rewind_instruction=config.rewind.instruction,
+                temperature=self.retry_temperature,
+                seed=seed,
+            )
+        if self.home_rewind:
+            if env is None:
+                raise ValueError(f"policy {self.name!r}: +home drives the arm in its env; pass env=")
+            from spr_reference.expert.home import HomeRewind
+
+            policy = HomeRewind(policy, env, rewind_instruction=config.rewind.instruction)
+        return policy
 
     def monitor_config(self, preset: str = "paper") -> MonitorConfig | None:
         """The monitor config (the named config, else ``preset``, with this spec's rewind mode), or
@@ -195,6 +219,7 @@ class PolicySpec:
             "resolved": self.resolved,
             "monitor": self.monitor,
             "retry_temperature": self.retry_temperature,
+            "home_rewind": self.home_rewind,
         }
 
 
@@ -229,17 +254,20 @@ def resolve_policy(
     }
     chosen: str | None = None
     retry: float | None = None
+    home = False
     for mod in mods:
         if mod in MODIFIERS:
             mode = MODIFIERS[mod]
         elif mod in RETRY_MODIFIERS:
             retry = RETRY_MODIFIERS[mod]
+        elif mod == HOME_MODIFIER:
+            home = True
         elif mod in named:
             chosen, mode = mod, named[mod].rewind.mode
         else:
             raise PolicyUnavailableError(
                 f"unknown policy modifier {mod!r} in {name!r}; "
-                f"valid modifiers: {', '.join(sorted({*MODIFIERS, *RETRY_MODIFIERS}))}; "
+                f"valid modifiers: {', '.join(sorted({*MODIFIERS, *RETRY_MODIFIERS, HOME_MODIFIER}))}; "
                 f"monitor configs: {', '.join(sorted(named))}"
             )
     monitor = {
@@ -257,8 +285,16 @@ def resolve_policy(
                 + (" and is the expert" if variant is None else "")
             )
         monitor += f", answers sampled at temperature {retry:g} after the first rewind"
+    if home:
+        if mode != "instruction" or variant is None:
+            raise PolicyUnavailableError(
+                f"policy {name!r}: +home needs a checkpoint policy with a monitor in rewind "
+                f"(instruction) mode; this one has {monitor}"
+                + (" and is the expert" if variant is None else "")
+            )
+        monitor += ", rewinds driven to the start pose by a pose controller"
     config = None if chosen is None else named[chosen]
-    extra = {"monitor": chosen, "config": config, "retry_temperature": retry}
+    extra = {"monitor": chosen, "config": config, "retry_temperature": retry, "home_rewind": home}
     if variant is None:
         return PolicySpec(name, task, "expert", None, None, mode, f"scripted expert, {monitor}", **extra)
     folder = Path(checkpoints) if checkpoints is not None else default_checkpoint_dir()

@@ -4,8 +4,10 @@
 :mod:`~spr_reference.expert.placement` the geometry of the plan (where to grasp, carry and
 release); :mod:`~spr_reference.expert.answer` what the expert says (subtasks, points and the
 trajectory) from a snapshot of the machine; :mod:`~spr_reference.expert.grasp` and
-:mod:`~spr_reference.expert.clearance` the pick planning and scene collision geometry. It reads
-the harness (:mod:`spr_reference.sim`) and the core; nothing else.
+:mod:`~spr_reference.expert.clearance` the pick planning and scene collision geometry;
+:mod:`~spr_reference.expert.home` lends its pose controller to any policy's rewind
+(:class:`~spr_reference.expert.home.HomeRewind`, ``spr eval``'s ``+home``). It reads the harness
+(:mod:`spr_reference.sim`) and the core; nothing else.
 
 Example:
     >>> from spr_reference.expert import ScriptedExpert  # doctest: +SKIP
@@ -18,6 +20,7 @@ from spr_reference._lazy import lazy_exports
 
 _EXPORTS = {
     "ExpertConfig": "config",
+    "HomeRewind": "home",
     "Phase": "phases",
     "PolicyOutput": "config",
     "ScriptedExpert": "scripted",

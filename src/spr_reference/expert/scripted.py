@@ -18,7 +18,11 @@ It obeys its instruction: the task instruction, or the core's
 :data:`~progress_monitor.REWIND_INSTRUCTION`, on which it opens
 the gripper and moves back towards the end-effector pose it had at :meth:`ScriptedExpert.reset`
 (the behaviour SPR learns from reversed demonstrations). When the task instruction returns it
-re-plans from the world state.
+re-plans from the world state. :func:`track_pose` and :func:`rewind_target` are the chunk and the
+way back it uses, shared with :class:`~spr_reference.expert.home.HomeRewind`.
+
+Over 400 lines: one state machine whose phases share the pick plan, the stall tracking and the
+answer they write; split, each part would reach into the others' state.
 
 Example:
     >>> env = make_env("lift")  # doctest: +SKIP
@@ -48,7 +52,15 @@ from spr_reference.sim.geometry import rotation_error
 if TYPE_CHECKING:
     from spr_reference.sim.env import Goal, Observation, SimEnv
 
-__all__ = ["ExpertConfig", "Phase", "PolicyOutput", "ScriptedExpert", "describe"]
+__all__ = [
+    "ExpertConfig",
+    "Phase",
+    "PolicyOutput",
+    "ScriptedExpert",
+    "describe",
+    "rewind_target",
+    "track_pose",
+]
 
 _POS_SCALE: Final = 0.05  # OSC_POSE: metres per unit of translation action
 _ROT_SCALE: Final = 0.5  # OSC_POSE: radians per unit of rotation action
@@ -327,10 +339,7 @@ class ScriptedExpert:
         phase, pick = self._phase, self._pick
         goal = self._goals[min(self._goal_index, len(self._goals) - 1)]
         if phase is Phase.REWIND:
-            target = self._init_pos.copy()
-            if pos[2] < self._init_pos[2] - 0.03 and np.linalg.norm(pos[:2] - target[:2]) > 0.03:
-                target = np.array([pos[0], pos[1], self._init_pos[2]])  # rise first, then go back
-            return target, self._place.init_rot, -1.0
+            return rewind_target(pos, self._init_pos), self._place.init_rot, -1.0
         if phase is Phase.DONE or pick is None:
             return pos.copy(), self.env.grip_rotation, -1.0 if goal.relation != "lift" else 1.0
         if phase is Phase.APPROACH:
@@ -367,17 +376,40 @@ class ScriptedExpert:
         rotation: NDArray[np.float64],
         grip: float,
     ) -> NDArray[np.float64]:
-        cfg = self.config
-        pred = pos.astype(np.float64).copy()
-        rot_err = rotation_error(rotation, self.env.grip_rotation)
-        rows = []
-        for _ in range(cfg.chunk_size):
-            move = np.clip(cfg.gain * (target - pred), -1.0, 1.0)
-            turn = np.clip(cfg.rot_gain * rot_err, -1.0, 1.0)
-            pred = pred + move * _POS_SCALE * cfg.tracking
-            rot_err = rot_err - turn * _ROT_SCALE * cfg.tracking
-            rows.append(np.round(np.concatenate([move, turn, [grip]]), 4) + 0.0)  # no "-0.0"
-        return np.stack(rows)
+        turn = rotation_error(rotation, self.env.grip_rotation)
+        return track_pose(pos, target, turn, grip, self.config, self.config.chunk_size)
+
+
+def rewind_target(pos: NDArray[np.float64], start: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Where a rewind from ``pos`` heads next: ``start``, or, from more than 3 cm below it and 3 cm
+    away, straight up to its height first (a diagonal path back sweeps the objects)."""
+    if pos[2] < start[2] - 0.03 and np.linalg.norm(pos[:2] - start[:2]) > 0.03:
+        return np.array([pos[0], pos[1], start[2]])
+    return np.array(start, dtype=np.float64)
+
+
+def track_pose(
+    pos: NDArray[np.float64],
+    target: NDArray[np.float64],
+    rot_err: NDArray[np.float64],
+    grip: float,
+    config: ExpertConfig,
+    steps: int,
+) -> NDArray[np.float64]:
+    """``steps`` OSC_POSE actions that drive the grip site from ``pos`` towards ``target`` and turn
+    it by the world-frame axis-angle ``rot_err``, gripper command ``grip``: proportional steps
+    (``config.gain``, ``config.rot_gain``) on the error the controller is predicted to leave
+    (``config.tracking``), clipped to the action range; shape ``(steps, 7)``."""
+    pred = pos.astype(np.float64).copy()
+    rot_err = np.asarray(rot_err, dtype=np.float64).copy()
+    rows = []
+    for _ in range(steps):
+        move = np.clip(config.gain * (target - pred), -1.0, 1.0)
+        turn = np.clip(config.rot_gain * rot_err, -1.0, 1.0)
+        pred = pred + move * _POS_SCALE * config.tracking
+        rot_err = rot_err - turn * _ROT_SCALE * config.tracking
+        rows.append(np.round(np.concatenate([move, turn, [grip]]), 4) + 0.0)  # no "-0.0"
+    return np.stack(rows)
 
 
 def _reached(pos: NDArray[np.float64], target: NDArray[np.float64], tolerance: float) -> bool:

@@ -9,6 +9,10 @@ Images are rendered only when asked (``render=True``), in the orientation docume
 :mod:`spr_reference.sim.camera`. The simulators are built in :mod:`spr_reference.sim.build`; the
 object and geometry queries live in :mod:`spr_reference.sim.scene`.
 
+Over 400 lines: the reset, the perturbations, stepping and the observation share one env's state
+(the step count, the fixture poses, the home pose, the image transforms); its queries and edits
+already live in :mod:`~spr_reference.sim.scene` and :mod:`~spr_reference.sim.edits`.
+
 Example:
     >>> env = make_env("lift", EnvConfig(image_size=64))  # doctest: +SKIP
     >>> obs = env.reset(0)  # doctest: +SKIP
@@ -85,6 +89,7 @@ class SimEnv(SceneEdits):
         self._perturbations: Perturbations | None = None
         self._image_specs: list[tuple[Any, np.random.Generator]] = []
         self._step = 0
+        self._home: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self._fixture_pose: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
         self._image_transforms: list[ImageTransform] = []
         self._init_states: NDArray[np.float64] | None = None
@@ -118,6 +123,18 @@ class SimEnv(SceneEdits):
     def step_count(self) -> int:
         """Control steps since the last reset."""
         return self._step
+
+    @property
+    def home_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The grip site's position and rotation matrix at the last reset, before its perturbations
+        moved anything: the arm's own start pose (under ``robot-init``, the pose the offset left).
+
+        Raises:
+            RuntimeError: before the first :meth:`reset`.
+        """
+        if self._home is None:
+            raise RuntimeError("home_pose is known after the first reset(); call env.reset() first")
+        return self._home[0].copy(), self._home[1].copy()
 
     def settings(self) -> dict[str, Any]:
         """Task, env settings and perturbations as a JSON-ready dict (for recordings).
@@ -216,6 +233,7 @@ class SimEnv(SceneEdits):
         if state is not None:
             self.set_state(state)
         self.robot.controller.reset_goal()
+        self._home = (self.grip_pos, self.grip_rotation)
         self._apply_perturbations(int(init_state) if isinstance(init_state, (int, np.integer)) else 1_000_000)
         self._settle()
         self._step = 0
