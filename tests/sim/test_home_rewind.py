@@ -24,19 +24,53 @@ def _angle(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     return float(np.degrees(Rotation.from_matrix(a @ b.T).magnitude()))
 
 
-def test_home_pose_is_the_start_before_the_robot_init_offset(lift_env: SimEnv) -> None:
-    lift_env.set_perturbations(None)
-    nominal = lift_env.reset(0, render=False)
-    home_pos, home_rot = lift_env.home_pose
-    assert np.linalg.norm(home_pos - nominal.eef_pos) < 0.005  # settling moves it a little
-    lift_env.set_perturbations(PerturbationSet(seed=2, items=(RobotInitJoints(norm=0.2),)))
-    moved = lift_env.reset(0, render=False)
+def test_home_pose_is_the_start_of_the_episode_without_the_robot_init_offset(libero_env: SimEnv) -> None:
+    libero_env.set_perturbations(None)
+    nominal = libero_env.reset(0, render=False)
+    home_pos, home_rot = libero_env.home_pose
+    assert np.array_equal(home_pos, nominal.eef_pos) and np.array_equal(home_rot, libero_env.grip_rotation)
+    libero_env.set_perturbations(PerturbationSet(seed=2, items=(RobotInitJoints(norm=0.2),)))
     try:
-        again_pos, again_rot = lift_env.home_pose
-        assert np.linalg.norm(again_pos - home_pos) < 1e-9 and _angle(again_rot, home_rot) < 1e-6
-        assert np.linalg.norm(moved.eef_pos - home_pos) > 0.02  # the offset moved the arm away
+        moved = libero_env.reset(0, render=False)
+        again_pos, again_rot = libero_env.home_pose
     finally:
-        lift_env.set_perturbations(None)
+        libero_env.set_perturbations(None)
+    assert np.array_equal(again_pos, home_pos) and np.array_equal(again_rot, home_rot)
+    assert np.linalg.norm(moved.eef_pos - home_pos) > 0.02  # the offset moved the arm away
+
+
+def test_measuring_the_unperturbed_start_leaves_the_episode_unchanged(
+    libero_env: SimEnv, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def episode() -> list[NDArray[np.float64]]:
+        obs = libero_env.reset(1, render=False)
+        states = [libero_env.get_state()]
+        for step in range(12):
+            action = np.zeros(7)
+            action[step % 3] = 0.5
+            obs = libero_env.step(action, render=False)
+            states.append(libero_env.get_state())
+        return [*states, obs.eef_pos]
+
+    libero_env.set_perturbations(PerturbationSet(seed=4, items=(RobotInitJoints(norm=0.1),)))
+    try:
+        measured = episode()
+        monkeypatch.setattr(libero_env, "_unperturbed_start", lambda: (np.zeros(3), np.eye(3)))
+        unmeasured = episode()
+    finally:
+        libero_env.set_perturbations(None)
+    assert all(np.array_equal(a, b) for a, b in zip(measured, unmeasured, strict=True))
+
+
+def test_home_pose_needs_a_reset() -> None:
+    from spr_reference.sim.env import EnvConfig, make_env
+
+    env = make_env("lift", EnvConfig(image_size=64))
+    try:
+        with pytest.raises(RuntimeError, match=re.escape("home_pose is known after the first reset()")):
+            _ = env.home_pose
+    finally:
+        env.close()
 
 
 def test_the_controller_brings_an_offset_arm_home(lift_env: SimEnv) -> None:

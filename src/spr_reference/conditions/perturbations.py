@@ -68,6 +68,7 @@ __all__ = [
 class _Spec(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
     touches_model: ClassVar[bool] = False
+    moves_arm: ClassVar[bool] = False  # the env then measures the unperturbed start pose first
 
     def apply(self, env: PerturbationTarget, rng: np.random.Generator) -> None:
         """Change the simulation (after the initial state is set). Default: nothing."""
@@ -115,6 +116,7 @@ class RobotInitJoints(_Spec):
     """Offset the arm's initial joints by a random direction of norm ``norm`` radians."""
 
     kind: Literal["robot_init_joints"] = "robot_init_joints"
+    moves_arm: ClassVar[bool] = True
     norm: float = Field(0.1, ge=0, le=1.0)
 
     def apply(self, env: PerturbationTarget, rng: np.random.Generator) -> None:

@@ -126,8 +126,10 @@ class SimEnv(SceneEdits):
 
     @property
     def home_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The grip site's position and rotation matrix at the last reset, before its perturbations
-        moved anything: the arm's own start pose (under ``robot-init``, the pose the offset left).
+        """The grip site's position and rotation matrix at the start of the episode of the last
+        reset, as it would be without its perturbations: the arm's pose at step 0 (after the
+        reset's settling steps); under ``robot-init``, the pose without the offset, measured by
+        settling the unperturbed reset first and putting everything back.
 
         Raises:
             RuntimeError: before the first :meth:`reset`.
@@ -233,9 +235,13 @@ class SimEnv(SceneEdits):
         if state is not None:
             self.set_state(state)
         self.robot.controller.reset_goal()
-        self._home = (self.grip_pos, self.grip_rotation)
+        pset = self._perturbations
+        moves_arm = pset is not None and any(getattr(spec, "moves_arm", False) for spec in pset.items)
+        self._home = self._unperturbed_start() if moves_arm else None
         self._apply_perturbations(int(init_state) if isinstance(init_state, (int, np.integer)) else 1_000_000)
         self._settle()
+        if self._home is None:
+            self._home = (self.grip_pos, self.grip_rotation)
         self._step = 0
         return self.observe(render=render)
 
@@ -254,6 +260,29 @@ class SimEnv(SceneEdits):
     def _apply_fixture_pose(self) -> None:
         if self._fixture_pose is not None:
             self._edits.set_body_poses(self.sim.model, *self._fixture_pose)
+
+    def _unperturbed_start(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The grip site's pose after the settle of this reset without its perturbations; then the
+        simulator (all of MuJoCo's data, the solver's warm start included), the controller, the
+        gripper command and the env's counters are put back as they were, so the episode that
+        follows is the same step for step as without this measurement."""
+        import mujoco
+
+        model, data = self.sim.model._model, self.sim.data._data
+        saved = mujoco.MjData(model)
+        mujoco.mj_copyData(saved, model, data)
+        controller, gripper = self.robot.controller, self.robot.gripper
+        kept = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in vars(controller).items()}
+        command = np.array(gripper.current_action, copy=True)
+        counters = (self._rs.timestep, self._rs.cur_time, self._rs.done)
+        self._settle()
+        start = (self.grip_pos, self.grip_rotation)
+        mujoco.mj_copyData(data, model, saved)
+        vars(controller).update(kept)
+        gripper.current_action = command
+        self._rs.timestep, self._rs.cur_time, self._rs.done = counters
+        self._rs._update_observables(force=True)
+        return start
 
     def _settle(self) -> None:
         gripper = self.robot.gripper
