@@ -166,13 +166,13 @@ def test_a_saved_config_of_the_first_format_loads_unchanged(tmp_path):
         (
             {"detectors": [{"type": "stal"}]},
             "detectors.0.type: valid names: approach_stall, count_confidence, count_regression, "
-            "debounced_count_regression, progress_stall, time_budget, trajectory_stagnation, "
+            "debounced_count_regression, empty_grasp, progress_stall, time_budget, trajectory_stagnation, "
             "actual value: 'stal'",
         ),
         (
             {"detectors": [{"window": 3}]},
             "detectors.0.type: missing; valid names: approach_stall, count_confidence, count_regression, "
-            "debounced_count_regression, progress_stall, time_budget, trajectory_stagnation, "
+            "debounced_count_regression, empty_grasp, progress_stall, time_budget, trajectory_stagnation, "
             "actual value: None",
         ),
         (
@@ -238,6 +238,7 @@ def test_the_registry_lists_valid_names_on_a_bad_one():
         "count_confidence",
         "time_budget",
         "approach_stall",
+        "empty_grasp",
     ]
     with pytest.raises(
         KeyError, match=re.escape("unknown detector type 'x'; valid names: approach_stall, count_confidence,")

@@ -158,6 +158,7 @@ plans = st.builds(
         lambda ps: tuple(Point(*p) for p in ps)
     ),
     count_confidence=st.one_of(st.none(), st.sampled_from([0.05, 0.3, 0.5, 0.9, 1.0])),
+    gripper_opening=st.one_of(st.none(), st.sampled_from([0.001, 0.002, 0.04, 0.078])),
 )
 
 

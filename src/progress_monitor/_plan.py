@@ -21,7 +21,10 @@ __all__ = [
     "DEPTH_MAX",
     "MAX_COUNT",
     "MAX_DESCRIPTION_LENGTH",
+    "MAX_OPENING",
     "MAX_TRAJECTORY_POINTS",
+    "MIN_OPENING",
+    "OBSERVED_FIELDS",
     "PLAN_FIELDS",
     "Plan",
     "Point",
@@ -41,6 +44,12 @@ MAX_DESCRIPTION_LENGTH: Final = 300
 """Longest subtask description accepted, in characters."""
 PLAN_FIELDS: Final = ("depth", "count", "subtasks", "trajectory", "actions")
 """The fields of a plan, in the order a model writes them."""
+OBSERVED_FIELDS: Final = ("count_confidence", "gripper_opening")
+"""Fields a plan carries that no answer text holds: attached by the caller, kept by replay."""
+MIN_OPENING: Final = -0.01
+"""Smallest gripper opening accepted, in metres (fingers pressed together read a little below 0)."""
+MAX_OPENING: Final = 1.0
+"""Largest gripper opening accepted, in metres."""
 
 # "and" alone counts too: after ", " it would read as the ", and" separator.
 _LEADING_SEPARATOR = re.compile(r"^(?:[,.;:]|and(?:\s|$))", re.IGNORECASE)
@@ -152,6 +161,11 @@ class Plan:
             softmax probability of the count token), or ``None``. It is not part of the answer
             text: the parser never sets it, ``format_plan`` never writes it, and plans are
             compared without it. Attach it with ``dataclasses.replace(plan, count_confidence=p)``.
+        gripper_opening: the robot's measured gripper opening at the query, in metres (the
+            distance between the fingers), or ``None``. Not something the policy wrote: the
+            caller attaches its robot's reading (``dataclasses.replace(plan, gripper_opening=w)``),
+            which the :class:`~progress_monitor.detectors.EmptyGrasp` detector reads. Like
+            ``count_confidence`` it is not part of the answer text and plans are compared without it.
 
     Example:
         >>> plan = Plan(count=1, subtasks=(Subtask("open the drawer", Point(10, 20)),),
@@ -167,6 +181,7 @@ class Plan:
     actions: tuple[tuple[float, ...], ...] | None = None
     problems: tuple[str, ...] = field(default=(), compare=False)
     count_confidence: float | None = field(default=None, compare=False)
+    gripper_opening: float | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if self.count is not None:
@@ -209,6 +224,8 @@ class Plan:
         object.__setattr__(self, "problems", tuple(self.problems))
         if self.count_confidence is not None:
             object.__setattr__(self, "count_confidence", _probability(self.count_confidence))
+        if self.gripper_opening is not None:
+            object.__setattr__(self, "gripper_opening", _opening(self.gripper_opening))
 
     @classmethod
     def _from_checked(cls, values: Mapping[str, object], problems: tuple[str, ...]) -> Plan:
@@ -226,6 +243,7 @@ class Plan:
             setattr_(plan, name, get(name))
         setattr_(plan, "problems", problems)
         setattr_(plan, "count_confidence", None)
+        setattr_(plan, "gripper_opening", None)
         return plan
 
     @property
@@ -241,7 +259,8 @@ class Plan:
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (lists, ints, floats, strings, ``None``); :meth:`from_dict` inverts it.
 
-        ``count_confidence`` is a key only when it is set, so plans without it keep their old form.
+        ``count_confidence`` and ``gripper_opening`` are keys only when they are set, so plans
+        without them keep their old form.
         """
         return {
             "count": self.count,
@@ -253,6 +272,7 @@ class Plan:
             "actions": None if self.actions is None else [list(row) for row in self.actions],
             "problems": list(self.problems),
             **({} if self.count_confidence is None else {"count_confidence": self.count_confidence}),
+            **({} if self.gripper_opening is None else {"gripper_opening": self.gripper_opening}),
         }
 
     @classmethod
@@ -260,7 +280,7 @@ class Plan:
         """Build a plan from :meth:`to_dict` output; raises :class:`PlanError` on bad values."""
         if not isinstance(data, Mapping):
             raise PlanError(f"a plan dict must be a mapping, actual value: {data!r}")
-        unknown = set(data) - {*PLAN_FIELDS, "problems", "count_confidence"}
+        unknown = set(data) - {*PLAN_FIELDS, *OBSERVED_FIELDS, "problems"}
         if unknown:
             raise PlanError(f"unknown plan fields: {sorted(unknown)}")
         subtasks = data.get("subtasks")
@@ -276,6 +296,7 @@ class Plan:
                 actions=data.get("actions"),
                 problems=tuple(data.get("problems", ())),
                 count_confidence=data.get("count_confidence"),
+                gripper_opening=data.get("gripper_opening"),
             )
         except (TypeError, KeyError, AttributeError) as err:
             raise PlanError(f"malformed plan dict: {err}") from None
@@ -286,6 +307,16 @@ def _probability(value: object) -> float:
         raise PlanError(f"count_confidence must be a number in [0, 1] or None, actual value: {value!r}")
     if not (math.isfinite(value) and 0 <= value <= 1):
         raise PlanError(f"count_confidence must be in [0, 1], actual value: {value!r}")
+    return float(value)
+
+
+def _opening(value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise PlanError(f"gripper_opening must be a finite number of metres or None, actual value: {value!r}")
+    if not MIN_OPENING <= value <= MAX_OPENING:
+        raise PlanError(
+            f"gripper_opening must be in [{MIN_OPENING}, {MAX_OPENING}] metres, actual value: {value!r}"
+        )
     return float(value)
 
 

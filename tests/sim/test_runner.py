@@ -192,3 +192,31 @@ def test_records_and_logs_keep_the_monitors_reading_and_the_models_text(lift_env
     (episode,) = iter_episodes([path])
     assert [q.answer for q in episode.queries] == [q.text for q in result.queries]
     assert [q.plan for q in episode.queries] == [q.plan for q in result.queries]
+
+
+def test_plan_answers_carry_the_gripper_opening_of_their_query(lift_env: SimEnv) -> None:
+    """The runner attaches the robot's finger distance at each query to a Plan answer (what the
+    empty_grasp detector reads); closing on air brings the fingers together."""
+    from progress_monitor import Plan
+
+    seen: list[float] = []
+
+    def closing(observation: Observation, instruction: str) -> tuple[Plan, np.ndarray]:
+        seen.append(observation.gripper_opening)
+        return Plan(count=1), np.tile([0.0, 0, 0, 0, 0, 0, 1.0], (4, 1))
+
+    monitor = FakeMonitor(fire_at=10**6)
+    run_episode(lift_env, closing, monitor, init_state=0, render=False, max_steps=40)
+    openings = [answer.gripper_opening for answer in monitor.answers]
+    assert openings == seen and len(openings) == 10
+    assert openings[0] > 0.07 and openings[-1] < 0.005  # open at the reset, closed on nothing
+
+
+def test_text_answers_reach_the_monitor_as_they_are(lift_env: SimEnv) -> None:
+    from progress_monitor import Plan, format_plan
+
+    text = format_plan(Plan(count=1))
+    monitor = FakeMonitor(fire_at=10**6)
+    still = np.zeros((4, 7))
+    run_episode(lift_env, lambda o, i: (text, still), monitor, init_state=0, render=False, max_steps=24)
+    assert monitor.answers == [text] * 6

@@ -7,6 +7,7 @@ from progress_monitor.detectors._combinators import AllOf, AnyOf
 from progress_monitor.detectors._confidence import CountConfidence, CountConfidenceConfig
 from progress_monitor.detectors._count_regression import CountRegression, CountRegressionConfig
 from progress_monitor.detectors._debounced import DebouncedCountRegression, DebouncedCountRegressionConfig
+from progress_monitor.detectors._empty_grasp import EmptyGrasp, EmptyGraspConfig
 from progress_monitor.detectors._registry import (
     DETECTORS,
     UnknownDetectorError,
@@ -41,6 +42,8 @@ __all__ = [
     "Detector",
     "DetectorCheckError",
     "DetectorConfig",
+    "EmptyGrasp",
+    "EmptyGraspConfig",
     "MissingPolicy",
     "ProgressStall",
     "ProgressStallConfig",

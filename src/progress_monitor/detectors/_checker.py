@@ -20,8 +20,8 @@ class DetectorCheckError(ProgressMonitorError, AssertionError):
 
 def probe_sequences() -> dict[str, tuple[Plan | None, ...]]:
     """Query sequences that exercise a detector: rising and falling counts, a frozen plan,
-    a moving plan, gaps (``None``), plans with fields missing, a count stuck for 40 queries and a
-    falling count confidence."""
+    a moving plan, gaps (``None``), plans with fields missing, a count stuck for 40 queries, a
+    falling count confidence and a gripper that grasps, misses and stays closed on nothing."""
     moving = tuple(
         Plan(count=2, trajectory=(Point(10 + 7 * i, 20), Point(100, 100 + 3 * i))) for i in range(12)
     )
@@ -36,6 +36,8 @@ def probe_sequences() -> dict[str, tuple[Plan | None, ...]]:
     stuck = tuple(Plan(count=1, trajectory=(Point(5 * (i % 40), 9),)) for i in range(40))
     confidences = (0.9, 0.8, 0.4, 0.3, 0.2, None, 0.1, 0.6, 0.1, 0.05, 0.02)
     unsure = tuple(Plan(count=2 - (i > 6), count_confidence=p) for i, p in enumerate(confidences))
+    openings = (0.08, 0.08, 0.05, 0.04, 0.04, 0.002, None, 0.002, 0.08, 0.001, 0.002, 0.002, 0.003)
+    grasping = tuple(Plan(count=2 - (i > 3), gripper_opening=w) for i, w in enumerate(openings))
     return {
         "moving": moving,
         "frozen": (frozen,) * 12,
@@ -44,6 +46,7 @@ def probe_sequences() -> dict[str, tuple[Plan | None, ...]]:
         "gappy": gappy,
         "stuck": stuck,
         "unsure": unsure,
+        "grasping": grasping,
     }
 
 

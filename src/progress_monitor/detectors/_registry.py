@@ -15,6 +15,7 @@ from progress_monitor.detectors._approach import ApproachStallConfig
 from progress_monitor.detectors._confidence import CountConfidenceConfig
 from progress_monitor.detectors._count_regression import CountRegressionConfig
 from progress_monitor.detectors._debounced import DebouncedCountRegressionConfig
+from progress_monitor.detectors._empty_grasp import EmptyGraspConfig
 from progress_monitor.detectors._spec import DetectorConfig
 from progress_monitor.detectors._stagnation import TrajectoryStagnationConfig
 from progress_monitor.detectors._stall import ProgressStallConfig
@@ -30,6 +31,7 @@ DETECTORS: Final[dict[str, type[DetectorConfig]]] = {
     "count_confidence": CountConfidenceConfig,
     "time_budget": TimeBudgetConfig,
     "approach_stall": ApproachStallConfig,
+    "empty_grasp": EmptyGraspConfig,
 }
 """Type name -> settings class, in the order the docs and ``--help`` list them."""
 

@@ -20,7 +20,7 @@ from progress_monitor._actions import ActionDecoder
 from progress_monitor._config import MonitorConfig
 from progress_monitor._monitor import build_detector
 from progress_monitor._parser import parse_for_monitor
-from progress_monitor._plan import Plan, Point
+from progress_monitor._plan import OBSERVED_FIELDS, Plan, Point
 from progress_monitor.detectors import Detector
 from progress_monitor.offline._logs import Episode, QueryRecord, recorded_rewinds
 
@@ -105,16 +105,18 @@ def read_plan(
 ) -> Plan | None:
     """The plan of one recorded query exactly as a live monitor with ``parse`` = strict/lenient
     reads it (:func:`~progress_monitor.parse_for_monitor`): the action field never decides
-    whether the answer is readable. Without answer text, the recorded plan is used. The recorded
-    plan's ``count_confidence`` (which no answer text holds) is kept.
+    whether the answer is readable. Without answer text, the recorded plan is used. What the
+    recorded plan carries that no answer text holds (``count_confidence``, ``gripper_opening``)
+    is kept.
     """
     if record.answer is None:
         return record.plan
     plan = parse_for_monitor(record.answer, strict=strict, action_decoder=action_decoder)[0]
-    confidence = None if record.plan is None else record.plan.count_confidence
-    if plan is not None and confidence is not None:
-        plan = replace(plan, count_confidence=confidence)  # the text cannot hold it; the plan does
-    return plan
+    if plan is None or record.plan is None:
+        return plan
+    observed = {name: getattr(record.plan, name) for name in OBSERVED_FIELDS}
+    kept = {name: value for name, value in observed.items() if value is not None}
+    return replace(plan, **kept) if kept else plan  # the text cannot hold them; the plan does
 
 
 def _detector(spec: MonitorConfig | Detector, strict: bool) -> tuple[Detector, bool]:

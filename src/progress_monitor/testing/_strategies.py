@@ -168,13 +168,15 @@ def trajectory_sequences(
 
 def answer_sequences(*, max_count: int = 4, max_size: int = 50) -> st.SearchStrategy[list[Plan | None]]:
     """Whatever a monitor may read over an episode: plans with or without a count, a trajectory
-    (from a few that repeat) or a count confidence, and failed queries (``None``)."""
+    (from a few that repeat), a count confidence or a gripper opening (closed on nothing, on an
+    object, open), and failed queries (``None``)."""
     trajectories = st.sampled_from([(Point(1, 1),), (Point(1, 2),), (Point(1, 1), Point(3, 3))])
     plan = st.builds(
         Plan,
         count=st.none() | st.integers(0, max_count),
         trajectory=st.none() | trajectories,
         count_confidence=st.none() | st.sampled_from([0.05, 0.3, 0.6, 1.0]),
+        gripper_opening=st.none() | st.sampled_from([0.002, 0.04, 0.078]),
     )
     return st.lists(st.none() | plan, max_size=max_size)
 

@@ -7,7 +7,9 @@ monitor's instruction to the next query and drops the chunk when a rewind starts
 triggering answer came with is never executed; the next query is made at once under the rewind
 instruction). The last chunk of a rewind is executed; the task instruction returns at the query
 after it. In reverse-replay mode the recovery actions are executed instead. Images are rendered
-only on query steps.
+only on query steps. A policy's :class:`Plan` answer gets the robot's gripper opening at the
+query attached (``Plan.gripper_opening``, which the ``empty_grasp`` detector reads); a text
+answer goes to the monitor as it is.
 
 The ``monitor`` is duck-typed: ``reset(instruction)`` and ``step(answer, *, executed_actions)``
 returning a decision with ``instruction``, ``anomaly``, ``rewind_started`` and, optionally,
@@ -30,7 +32,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from progress_monitor import ChunkBroker, Plan, Point, QueryInfo
+from progress_monitor import MAX_OPENING, MIN_OPENING, ChunkBroker, Plan, Point, QueryInfo
 
 if TYPE_CHECKING:
     from spr_reference.conditions.faults import FaultSpec
@@ -143,6 +145,12 @@ def _split(output: Any) -> tuple[Plan | str, NDArray[np.float64], str | None]:
     return answer, chunk, text if isinstance(text, str) else (answer if isinstance(answer, str) else None)
 
 
+def _opening(obs: Observation) -> float | None:
+    """The observation's gripper opening when it is a distance a plan accepts, else ``None``."""
+    opening = obs.gripper_opening
+    return opening if MIN_OPENING <= opening <= MAX_OPENING else None
+
+
 def _read(answer: Plan | str, decision: Any) -> tuple[Plan | None, str | None]:
     """The monitor's own reading of the answer, or (without one) a default monitor's."""
     if decision is not None and hasattr(decision, "plan"):
@@ -223,6 +231,8 @@ def run_episode(
             t0 = time.perf_counter()
             answer, chunk, text = _split(policy(obs, given))
             policy_time += time.perf_counter() - t0
+            if isinstance(answer, Plan):
+                answer = replace(answer, gripper_opening=_opening(obs))
             decision = broker.receive(answer, list(chunk))
             plan, error = _read(answer, decision)
             if getattr(decision, "anomaly", None) is not None:

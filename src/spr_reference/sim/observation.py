@@ -113,3 +113,9 @@ class Observation:
     def proprio(self) -> NDArray[np.float64]:
         """Proprioception vector: eef position, eef quaternion, finger positions (9,)."""
         return np.concatenate([self.eef_pos, self.eef_quat, self.gripper_qpos])
+
+    @property
+    def gripper_opening(self) -> float:
+        """The distance between the fingers in metres: first finger joint minus second (the
+        Panda's joints move in opposite directions; about 0.078 open, 0.002 closed on nothing)."""
+        return float(self.gripper_qpos[0] - self.gripper_qpos[1])
