@@ -1,0 +1,104 @@
+"""Rescued, lost and false rewinds of each monitored policy against its unmonitored pair, by kind of episode.
+
+Reads a results folder's ``episodes.jsonl`` (no simulation). A monitored row pairs with the
+``--baseline`` row of the same task, suite and episode. For each policy it prints, per kind of
+episode (the suite, or for ``faults`` the fault of the episode: the suite cycles drop, knock,
+push, block by episode), the successes of both, how many the monitor rewound, the unmonitored
+failures it rescued, the unmonitored successes it lost and those it rewound (false rewinds);
+then the rescues by the step of the first rewind, and which detectors fired in the rescued
+episodes. docs/results.md ("the empty-grasp detector") uses it::
+
+    python benchmarks/rescue_table.py benchmarks/results/libero_object_home_faults
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import Counter, defaultdict
+from pathlib import Path
+from typing import Any
+
+FAULT_CYCLE = ("drop", "knock", "push", "block")
+"""The fault of a ``faults`` episode, by episode index modulo 4 (spr_reference.eval.suites)."""
+
+
+def kind(row: dict[str, Any]) -> str:
+    """The suite, or for ``faults`` the fault its episode index gives."""
+    return FAULT_CYCLE[row["episode"] % 4] if row["suite"] == "faults" else row["suite"]
+
+
+def band(step: int | None, edges: tuple[int, ...]) -> str:
+    """The first-rewind band of ``step``: ``none``, ``<= e`` for the first edge it is under, or ``> last``."""
+    if step is None:
+        return "none"
+    for edge in edges:
+        if step <= edge:
+            return f"<= {edge}"
+    return f"> {edges[-1]}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("results", type=Path, help="a folder with episodes.jsonl")
+    p.add_argument("--baseline", default="spr+no-monitor", help="the unmonitored policy")
+    p.add_argument("--edges", default="136,200", help="first-rewind step bands (default 136,200)")
+    args = p.parse_args(argv)
+    path = args.results / "episodes.jsonl"
+    try:
+        rows = [json.loads(line) for line in path.open() if line.strip()]
+        edges = tuple(int(e) for e in args.edges.split(","))
+    except (OSError, ValueError) as err:
+        print(f"rescue_table: cannot read {path} or --edges: {err}", file=sys.stderr)
+        return 2
+    rows = [r for r in rows if r.get("status") == "ok"]
+    base = {(r["task"], r["suite"], r["episode"]): r for r in rows if r["policy"] == args.baseline}
+    if not base:
+        print(f"rescue_table: no {args.baseline} rows in {path}", file=sys.stderr)
+        return 2
+    for policy in sorted({r["policy"] for r in rows} - {args.baseline}):
+        tally: dict[str, Counter[str]] = defaultdict(Counter)
+        timing: dict[str, Counter[str]] = defaultdict(Counter)
+        fired: Counter[str] = Counter()
+        for r in rows:
+            pair = base.get((r["task"], r["suite"], r["episode"]))
+            if r["policy"] != policy or pair is None:
+                continue
+            for key in (kind(r), "all"):
+                c = tally[key]
+                c["n"] += 1
+                c["base"] += pair["success"]
+                c["monitored"] += r["success"]
+                c["rewound"] += r["rewinds"] > 0
+                if pair["success"]:
+                    c["lost"] += not r["success"]
+                    c["false"] += r["rewinds"] > 0
+                else:
+                    c["rescued"] += r["success"]
+            if not pair["success"]:
+                first = r["rewind_steps"][0] if r["rewind_steps"] else None
+                where = timing[band(first, edges)]
+                where["n"] += 1
+                where["rescued"] += r["success"]
+                if r["success"]:
+                    fired.update(r["fired"].keys())
+        print(f"## {policy} against {args.baseline}\n")
+        print("| episodes | n | unmonitored | monitored | rewound | rescued | lost | false rewinds |")
+        print("|---|---:|---:|---:|---:|---:|---:|---:|")
+        for key in sorted(tally, key=lambda k: (k == "all", k)):
+            c = tally[key]
+            fails = c["n"] - c["base"]
+            print(
+                f"| {key} | {c['n']} | {c['base']} | {c['monitored']} | {c['rewound']} | "
+                f"{c['rescued']}/{fails} | {c['lost']}/{c['base']} | {c['false']}/{c['base']} |"
+            )
+        order = ["none", *(f"<= {e}" for e in edges), f"> {edges[-1]}"]
+        shown = ", ".join(f"{b}: {timing[b]['rescued']}/{timing[b]['n']}" for b in order if b in timing)
+        print(f"\nunmonitored failures rescued, by the step of the first rewind: {shown}")
+        print(f"detectors that fired in the rescued episodes (episodes): {dict(sorted(fired.items()))}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
