@@ -39,6 +39,68 @@ def band(step: int | None, edges: tuple[int, ...]) -> str:
     return f"> {edges[-1]}"
 
 
+REQUIRED = ("task", "suite", "policy", "episode", "success", "rewinds", "rewind_steps", "fired")
+"""The keys of a recorded row this table reads."""
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """The finished (``status`` ok) rows of ``path``.
+
+    Raises:
+        ValueError: a line is not JSON or lacks one of :data:`REQUIRED` (the message names the line).
+    """
+    rows = []
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path}:{number}: not JSON ({err})") from None
+        if row.get("status") != "ok":
+            continue
+        missing = [key for key in REQUIRED if key not in row]
+        if missing:
+            raise ValueError(f"{path}:{number}: a row without {', '.join(missing)}")
+        rows.append(row)
+    return rows
+
+
+def pair_tables(
+    rows: list[dict[str, Any]], policy: str, baseline: str, edges: tuple[int, ...]
+) -> tuple[dict[str, Counter[str]], dict[str, Counter[str]], Counter[str]]:
+    """Per kind of episode (and ``all``) the counts of ``policy`` against its ``baseline`` pairs, the
+    unmonitored failures by first-rewind band (``n``, ``rescued``), and the detectors that fired in
+    the rescued episodes. Rows without a pair are left out."""
+    base = {(r["task"], r["suite"], r["episode"]): r for r in rows if r["policy"] == baseline}
+    tally: dict[str, Counter[str]] = defaultdict(Counter)
+    timing: dict[str, Counter[str]] = defaultdict(Counter)
+    fired: Counter[str] = Counter()
+    for r in rows:
+        pair = base.get((r["task"], r["suite"], r["episode"]))
+        if r["policy"] != policy or pair is None:
+            continue
+        for key in (kind(r), "all"):
+            c = tally[key]
+            c["n"] += 1
+            c["base"] += pair["success"]
+            c["monitored"] += r["success"]
+            c["rewound"] += r["rewinds"] > 0
+            if pair["success"]:
+                c["lost"] += not r["success"]
+                c["false"] += r["rewinds"] > 0
+            else:
+                c["rescued"] += r["success"]
+        if not pair["success"]:
+            first = r["rewind_steps"][0] if r["rewind_steps"] else None
+            where = timing[band(first, edges)]
+            where["n"] += 1
+            where["rescued"] += r["success"]
+            if r["success"]:
+                fired.update(r["fired"].keys())
+    return tally, timing, fired
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("results", type=Path, help="a folder with episodes.jsonl")
@@ -47,42 +109,20 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     path = args.results / "episodes.jsonl"
     try:
-        rows = [json.loads(line) for line in path.open() if line.strip()]
         edges = tuple(int(e) for e in args.edges.split(","))
-    except (OSError, ValueError) as err:
-        print(f"rescue_table: cannot read {path} or --edges: {err}", file=sys.stderr)
+    except ValueError:
+        print(f"rescue_table: --edges {args.edges!r}: integers separated by commas", file=sys.stderr)
         return 2
-    rows = [r for r in rows if r.get("status") == "ok"]
-    base = {(r["task"], r["suite"], r["episode"]): r for r in rows if r["policy"] == args.baseline}
-    if not base:
+    try:
+        rows = read_rows(path)
+    except (OSError, ValueError) as err:
+        print(f"rescue_table: {err}", file=sys.stderr)
+        return 2
+    if not any(r["policy"] == args.baseline for r in rows):
         print(f"rescue_table: no {args.baseline} rows in {path}", file=sys.stderr)
         return 2
     for policy in sorted({r["policy"] for r in rows} - {args.baseline}):
-        tally: dict[str, Counter[str]] = defaultdict(Counter)
-        timing: dict[str, Counter[str]] = defaultdict(Counter)
-        fired: Counter[str] = Counter()
-        for r in rows:
-            pair = base.get((r["task"], r["suite"], r["episode"]))
-            if r["policy"] != policy or pair is None:
-                continue
-            for key in (kind(r), "all"):
-                c = tally[key]
-                c["n"] += 1
-                c["base"] += pair["success"]
-                c["monitored"] += r["success"]
-                c["rewound"] += r["rewinds"] > 0
-                if pair["success"]:
-                    c["lost"] += not r["success"]
-                    c["false"] += r["rewinds"] > 0
-                else:
-                    c["rescued"] += r["success"]
-            if not pair["success"]:
-                first = r["rewind_steps"][0] if r["rewind_steps"] else None
-                where = timing[band(first, edges)]
-                where["n"] += 1
-                where["rescued"] += r["success"]
-                if r["success"]:
-                    fired.update(r["fired"].keys())
+        tally, timing, fired = pair_tables(rows, policy, args.baseline, edges)
         print(f"## {policy} against {args.baseline}\n")
         print("| episodes | n | unmonitored | monitored | rewound | rescued | lost | false rewinds |")
         print("|---|---:|---:|---:|---:|---:|---:|---:|")
