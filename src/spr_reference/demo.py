@@ -24,18 +24,24 @@ not always help.
 ``--task libero_object/2`` runs the LIBERO-Object scenario instead: the shipped LIBERO-Object
 checkpoint (wrist camera) on held-out initial state 41, the salad dressing dropped 3 steps after
 the grasp; the count rises back, the rewind runs and the policy grasps again and succeeds, while
-the same episode without the monitor fails. Any other ``libero_object/N`` runs the same drop on
-state 41, a scenario nobody chose (the report says so). The scenarios are in
-:mod:`spr_reference.demo_scenarios`.
+the same episode without the monitor fails. ``--task libero_object/1`` runs the rewind driven
+home: on held-out state 42 the arm is pushed at step 20, the gripper closes next to the cream
+cheese on nothing, the ``empty_grasp`` detector fires on the finger distance, the pose controller
+drives the arm back to its start pose while the policy keeps planning, and from there the policy
+grasps and succeeds; without the monitor it never grasps. Any other ``libero_object/N`` runs the
+same drop as ``libero_object/2`` on state 41, a scenario nobody chose (the report says so). The
+scenarios are in :mod:`spr_reference.demo_scenarios`.
 
 ``--monitor-config CFG`` runs any :class:`~progress_monitor.MonitorConfig` instead of the
-scenario's (the ``paper`` preset): a JSON file (e.g. the output of ``progress-monitor calibrate``)
+scenario's (the ``paper`` preset, or for ``libero_object/1`` the calibrated
+``demo_configs/libero_object_home.json``): a JSON file (e.g. the output of ``progress-monitor calibrate``)
 or ``preset:NAME``.
 
 Example::
 
     spr demo --out demo_out
     spr demo --task libero_object/2 --out demo_libero
+    spr demo --task libero_object/1 --out demo_home
     spr demo --out demo_cal --monitor-config cfg.json
 """
 
@@ -55,6 +61,7 @@ from spr_reference.demo_scenarios import (
     CHECKPOINT_DEMO,
     EXPERT_DEMO,
     LIBERO_OBJECT_DEMO,
+    LIBERO_OBJECT_PUSH_DEMO,
     DemoSetup,
     choose_policy,
     demo_checkpoint,
@@ -64,6 +71,7 @@ __all__ = [
     "CHECKPOINT_DEMO",
     "EXPERT_DEMO",
     "LIBERO_OBJECT_DEMO",
+    "LIBERO_OBJECT_PUSH_DEMO",
     "DemoSetup",
     "add_demo_parser",
     "format_report",
@@ -73,7 +81,7 @@ __all__ = [
 _log = logging.getLogger("spr.demo")
 
 
-def _build(kind: str, setup: DemoSetup) -> tuple[Any, Any, str]:
+def _build(kind: str, setup: DemoSetup, rewind_instruction: str) -> tuple[Any, Any, str]:
     from spr_reference.expert import ExpertConfig, ScriptedExpert
     from spr_reference.model.checkpoint_files import checkpoint_model_config
     from spr_reference.sim import EnvConfig, make_env
@@ -96,7 +104,14 @@ def _build(kind: str, setup: DemoSetup) -> tuple[Any, Any, str]:
         )
     from spr_reference.model import SPRPolicy
 
-    return env, SPRPolicy.from_checkpoint(path, threads=1), f"the shipped SPR checkpoint {path.name}"
+    policy: Any = SPRPolicy.from_checkpoint(path, threads=1)
+    used = f"the shipped SPR checkpoint {path.name}"
+    if setup.home_rewind:
+        from spr_reference.expert.home import HomeRewind
+
+        policy = HomeRewind(policy, env, rewind_instruction=rewind_instruction)
+        used += ", rewinds driven to the start pose by a pose controller"
+    return env, policy, used
 
 
 def _save_pngs(result: Any, capture: Any, out: Path) -> list[Path]:
@@ -184,7 +199,7 @@ def run_demo(
         compare: also run the same episode without the monitor.
         every: render a video frame every ``every`` steps (besides the query images).
         monitor_config: the monitor's config: a MonitorConfig JSON file or ``preset:NAME``
-            (default: the scenario's, ``preset:paper`` for every shipped scenario).
+            (default: the scenario's: ``preset:paper``, for ``libero_object/1`` its calibrated file).
         task: the scenario's task (see :mod:`spr_reference.demo_scenarios`; default ``lift``).
 
     Raises:
@@ -211,7 +226,7 @@ def run_demo(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _log.info("building the %s scene and loading the policy", setup.task)
-    env, agent, used = _build(kind, setup)
+    env, agent, used = _build(kind, setup, config.rewind.instruction)
     fault = setup.fault()
     kwargs: dict[str, Any] = {
         "init_state": setup.init_state,
@@ -270,6 +285,16 @@ def _outcome(summary: dict[str, Any]) -> str:
     return f"FAILED after {summary['steps']} steps"
 
 
+def _fault_text(fault: dict[str, Any]) -> str:
+    """The fault spec in a few words (a drop: its trigger and how long the gripper stays open)."""
+    trigger = fault["trigger"]
+    if fault.get("kind", "drop_object") == "drop_object":
+        return f"DropObject on={trigger['on']!r}, delay {trigger['delay']}, {fault['duration']} steps open"
+    when = f"at step {trigger['at_step']}" if trigger.get("at_step") is not None else f"on {trigger['on']!r}"
+    params = ", ".join(f"{k} {v}" for k, v in fault.items() if k not in ("kind", "trigger"))
+    return f"{fault['kind']} {when}" + (f", {params}" if params else "")
+
+
 def format_report(report: dict[str, Any]) -> str:
     """The short human-readable report printed by ``spr demo``."""
     w = report["with_monitor"]
@@ -283,8 +308,7 @@ def format_report(report: dict[str, Any]) -> str:
         f"SPR demo: task {report['task']!r} ({report['instruction']!r}), "
         f"initial state {report['init_state']}",
         f"policy: {report['policy']}",
-        f"injected failure: {report['failure']} (DropObject on={fault['trigger']['on']!r}, "
-        f"delay {fault['trigger']['delay']}, {fault['duration']} steps open)",
+        f"injected failure: {report['failure']} ({_fault_text(fault)})",
         f"with the progress monitor ({monitor}):",
         *(f"  - {e}" for e in w["events"]),
         f"  remaining count per query: {counts}  (R = a query under the rewind instruction)",
@@ -327,7 +351,7 @@ def _run(args: argparse.Namespace) -> int:
 def add_demo_parser(commands: Any) -> argparse.ArgumentParser:
     """Register ``spr demo`` on the ``spr`` subcommand parser."""
     p: argparse.ArgumentParser = commands.add_parser(
-        "demo", help="one episode: injected drop, detection, rewind, recovery"
+        "demo", help="one episode: injected fault, detection, rewind, recovery"
     )
     p.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder (default demo_out/)")
     p.add_argument(
@@ -340,16 +364,17 @@ def add_demo_parser(commands: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--task",
         default=None,
-        help=f"the scenario: lift (default) or {LIBERO_OBJECT_DEMO.task} (the chosen LIBERO-Object "
-        f"one; any libero_object/N runs the same drop on initial state {LIBERO_OBJECT_DEMO.init_state}, "
-        "not chosen)",
+        help=f"the scenario: lift (default), {LIBERO_OBJECT_PUSH_DEMO.task} (LIBERO-Object, a pushed arm "
+        f"closes on nothing, the rewind driven home) or {LIBERO_OBJECT_DEMO.task} (LIBERO-Object, a drop); "
+        f"any other libero_object/N runs the drop on initial state {LIBERO_OBJECT_DEMO.init_state} "
+        "(not chosen)",
     )
     p.add_argument(
         "--monitor-config",
         default=None,
         metavar="CFG",
         help="the monitor's MonitorConfig: a JSON file (e.g. from progress-monitor calibrate) or "
-        "preset:NAME (default: the scenario's, preset:paper)",
+        "preset:NAME (default: the scenario's, preset:paper; libero_object/1: its calibrated config)",
     )
     p.add_argument("--every", type=int, default=2, help="video frame every N steps (default 2)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")

@@ -1,4 +1,4 @@
-"""The scenarios ``spr demo`` runs: task, initial state, seed, injected drop, monitor config.
+"""The scenarios ``spr demo`` runs: task, initial state, seed, injected fault, monitor config.
 
 Each scenario was chosen (searched over a few candidates) to show a rewind that helps; the demo's
 report says so. ``spr demo`` runs ``lift`` by default; ``--task`` picks another:
@@ -8,6 +8,10 @@ task                 scenario
 ===================  ==========================================================================
 ``lift``             the shipped ``lift`` checkpoint, initial state 0, the cube dropped 3 steps
                      after the grasp (:data:`CHECKPOINT_DEMO`)
+``libero_object/1``  the shipped LIBERO-Object checkpoint, held-out initial state 42, the arm pushed
+                     at step 20 so that the gripper closes on nothing; the ``empty_grasp`` detector
+                     fires and the rewind is driven home (``+home``), as episode 42 of ``spr eval
+                     --suite faults --policies spr+cal_app_h8g+home`` (:data:`LIBERO_OBJECT_PUSH_DEMO`)
 ``libero_object/2``  the shipped LIBERO-Object checkpoint, held-out initial state 41, the salad
                      dressing dropped 3 steps after the grasp, as episode 41 of ``spr eval --suite
                      drop`` (:data:`LIBERO_OBJECT_DEMO`)
@@ -23,6 +27,8 @@ Example:
     (41, True)
     >>> demo_setup("libero_object/5").chosen
     False
+    >>> demo_setup("libero_object/1").fault().kind, demo_setup("libero_object/1").home_rewind
+    ('push_arm', True)
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ __all__ = [
     "DEMOS",
     "EXPERT_DEMO",
     "LIBERO_OBJECT_DEMO",
+    "LIBERO_OBJECT_PUSH_DEMO",
     "DemoSetup",
     "choose_policy",
     "demo_checkpoint",
@@ -48,7 +55,7 @@ _log = logging.getLogger("spr.demo")
 
 @dataclass(frozen=True)
 class DemoSetup:
-    """One demo scenario: the task, initial state, step limit and the injected drop.
+    """One demo scenario: the task, initial state, step limit and the injected fault.
 
     Attributes:
         task: the task name.
@@ -57,12 +64,18 @@ class DemoSetup:
         trigger: ``"grasped"`` (drop while lifting) or ``"lifted"`` (drop in transport).
         delay: steps after the trigger event before the gripper is forced open.
         duration: steps the gripper is held open.
+        (``trigger``, ``delay`` and ``duration`` describe the drop; ``fault_name`` replaces it.)
         story: how the failure reads in the report.
         image_size: the policy camera resolution.
         seed: the episode seed (faults and perturbations).
         monitor_config: the monitor config used when ``spr demo`` is given none: a MonitorConfig
             JSON file or ``preset:NAME``.
         chosen: whether the scenario was chosen to show a rewind that helps.
+        fault_name: a named fault of ``spr eval``'s suites
+            (:func:`~spr_reference.conditions.fault_kinds.named_fault`, e.g. ``"push"``) instead of
+            the drop above, or ``None``.
+        home_rewind: the rewind is driven to the arm's start pose by a pose controller
+            (:class:`~spr_reference.expert.home.HomeRewind`, ``spr eval``'s ``+home``).
     """
 
     task: str
@@ -76,11 +89,17 @@ class DemoSetup:
     seed: int = 0
     monitor_config: str = "preset:paper"
     chosen: bool = True
+    fault_name: str | None = None
+    home_rewind: bool = False
 
     def fault(self) -> Any:
         """The harness fault spec."""
         from spr_reference.conditions import DropObject, Trigger
 
+        if self.fault_name is not None:
+            from spr_reference.conditions.fault_kinds import named_fault
+
+            return named_fault(self.fault_name)
         return DropObject(trigger=Trigger(on=self.trigger, delay=self.delay), duration=self.duration)
 
 
@@ -113,7 +132,34 @@ LIBERO_OBJECT_DEMO: Final = DemoSetup(
 """The LIBERO-Object scenario: held-out initial state 41 of ``libero_object/2`` (the salad dressing
 in the basket), the drop of ``spr eval --suite drop`` and its seed; 280 steps (LIBERO's limit)."""
 
-DEMOS: Final[dict[str, DemoSetup]] = {s.task: s for s in (CHECKPOINT_DEMO, LIBERO_OBJECT_DEMO)}
+HOME_MONITOR_CONFIG: Final = str(Path(__file__).with_name("demo_configs") / "libero_object_home.json")
+"""The monitor config of :data:`LIBERO_OBJECT_PUSH_DEMO`: ``cal_app_h8g`` of docs/results.md (the
+debounced count regression, the count and approach stalls, ``empty_grasp``; calibrated on
+fresh-state rollouts; the rewind lasts until the plan is back home, at most 8 queries)."""
+
+LIBERO_OBJECT_PUSH_DEMO: Final = DemoSetup(
+    "libero_object/1",
+    42,
+    280,
+    "grasped",
+    0,
+    0,
+    "a 60 N push on the arm at step 20 throws the approach off: the gripper closes next to the "
+    "cream cheese, on nothing",
+    seed=1232473343,  # episode_seed(0, "libero_object/1", "faults", 42): spr eval --suite faults, episode 42
+    monitor_config=HOME_MONITOR_CONFIG,
+    fault_name="push",
+    home_rewind=True,
+)
+"""The LIBERO-Object scenario of the rewind driven home: held-out initial state 42 of
+``libero_object/1`` (the cream cheese in the basket), the push of ``spr eval --suite faults``
+(its episode 42) and its seed, the ``spr+cal_app_h8g+home`` policy; 280 steps. Recorded in
+``benchmarks/results/libero_object_home_faults`` at 560 steps: without the monitor it never
+grasps; with it ``empty_grasp`` fires at step 48 and the episode succeeds at step 195."""
+
+DEMOS: Final[dict[str, DemoSetup]] = {
+    s.task: s for s in (CHECKPOINT_DEMO, LIBERO_OBJECT_PUSH_DEMO, LIBERO_OBJECT_DEMO)
+}
 """The chosen scenarios of the shipped checkpoints, by task."""
 
 

@@ -58,6 +58,47 @@ def test_libero_object_demo_rescues_the_drop_that_fails_without_the_monitor(tmp_
     assert (tmp_path / "frame_rewind.png").stat().st_size > 0
 
 
+@pytest.mark.sim
+@pytest.mark.slow
+def test_libero_object_push_demo_is_rescued_by_the_empty_grasp_and_the_rewind_driven_home(
+    tmp_path: Path,
+) -> None:
+    """The pushed arm closes on nothing: empty_grasp fires, the pose controller drives the arm home
+    and the policy then succeeds; the same episode without the monitor never grasps."""
+    pytest.importorskip("rerun")
+    pytest.importorskip("torch")
+    from spr_reference.demo import format_report, run_demo
+
+    report = run_demo(tmp_path, task="libero_object/1", every=16)
+    run = report["with_monitor"]
+    assert (report["task"], report["init_state"], report["chosen"]) == ("libero_object/1", 42, True)
+    assert report["policy"].endswith("rewinds driven to the start pose by a pose controller")
+    assert any("fault push_arm fired" in e for e in run["events"])
+    assert any("empty_grasp fired" in e for e in run["events"])
+    assert run["rewinds"] >= 1 and run["success"], run["events"]
+    assert not report["without_monitor"]["success"]
+    assert "push_arm at step 20, force 60.0, duration 8" in format_report(report)
+
+
+def test_the_push_demo_is_its_recorded_evaluation_episode() -> None:
+    """Same state, seed, fault and monitor config as the recorded ``spr+cal_app_h8g+home`` row."""
+    from progress_monitor import MonitorConfig
+    from spr_reference.demo_scenarios import LIBERO_OBJECT_PUSH_DEMO as push
+    from spr_reference.demo_scenarios import demo_setup
+    from spr_reference.eval.episode import episode_seed
+
+    assert demo_setup("libero_object/1") is push
+    assert push.seed == episode_seed(0, "libero_object/1", "faults", 42)
+    assert push.fault().kind == "push_arm" and push.home_rewind
+    recorded = Path(__file__).resolve().parents[2] / "benchmarks/results/libero_object_home_faults"
+    shipped = MonitorConfig.model_validate_json(Path(push.monitor_config).read_text())
+    assert shipped == MonitorConfig.model_validate_json((recorded / "cal_app_h8g.json").read_text())
+    rows = [json.loads(line) for line in (recorded / "episodes.jsonl").read_text().splitlines()]
+    (row,) = [r for r in rows if r["job_id"].startswith("libero_object/1|faults|spr+cal_app_h8g+home|0042")]
+    assert (row["seed"], row["init_state"], row["success"]) == (push.seed, push.init_state, True)
+    assert row["success_step"] <= push.max_steps
+
+
 def test_the_demo_scenarios_by_task() -> None:
     from spr_reference.demo_scenarios import CHECKPOINT_DEMO, LIBERO_OBJECT_DEMO, demo_setup
     from spr_reference.eval.episode import episode_seed
@@ -79,7 +120,9 @@ def test_the_demo_scenarios_by_task() -> None:
 def test_demo_refuses_an_unknown_task_before_running(
     task: str, caplog: pytest.LogCaptureFixture, tmp_path: Path
 ) -> None:
-    message = f"--task {task!r}: a demo runs on libero_object/2, lift or libero_object/<index>"
+    message = (
+        f"--task {task!r}: a demo runs on libero_object/1, libero_object/2, lift or libero_object/<index>"
+    )
     assert main(["demo", "--task", task, "--out", str(tmp_path / "d")]) == 2
     assert message in caplog.text
     assert not (tmp_path / "d").exists()
