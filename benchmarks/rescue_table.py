@@ -9,6 +9,14 @@ then the rescues by the step of the first rewind, and which detectors fired in t
 episodes. docs/results.md ("the empty-grasp detector") uses it::
 
     python benchmarks/rescue_table.py benchmarks/results/libero_object_home_faults
+
+``--limit N`` reads rows recorded with a longer step limit as if they had stopped at step ``N``:
+a success counts when it came by step ``N``, a rewind when it started before it. That is exact
+when an episode's first ``N`` steps do not depend on its limit (in this harness they do not:
+the 280-step rows of ``libero_object_home_robot_init`` and ``_nominal`` and their 560-step
+re-runs agree row for row over the first 280 steps)::
+
+    python benchmarks/rescue_table.py benchmarks/results/libero_object_home_faults --limit 280
 """
 
 from __future__ import annotations
@@ -66,6 +74,27 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def at_limit(rows: list[dict[str, Any]], limit: int) -> list[dict[str, Any]]:
+    """``rows`` as if each episode had stopped at step ``limit`` (module docstring).
+
+    Raises:
+        ValueError: a row was recorded with a limit under ``limit``, or lacks ``success_step`` or
+            ``max_steps``.
+    """
+    cut = []
+    for r in rows:
+        if "max_steps" not in r or "success_step" not in r:
+            raise ValueError(f"--limit {limit}: row {r.get('job_id', '?')} has no max_steps or success_step")
+        if r["max_steps"] < limit:
+            raise ValueError(f"--limit {limit}: row {r.get('job_id', '?')} stopped at {r['max_steps']} steps")
+        starts = [step for step in r["rewind_steps"] if step < limit]
+        success = bool(r["success"]) and r["success_step"] is not None and r["success_step"] <= limit
+        cut.append(
+            {**r, "success": success, "rewind_steps": starts, "rewinds": len(starts), "max_steps": limit}
+        )
+    return cut
+
+
 def pair_tables(
     rows: list[dict[str, Any]], policy: str, baseline: str, edges: tuple[int, ...]
 ) -> tuple[dict[str, Counter[str]], dict[str, Counter[str]], Counter[str]]:
@@ -106,6 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("results", type=Path, help="a folder with episodes.jsonl")
     p.add_argument("--baseline", default="spr+no-monitor", help="the unmonitored policy")
     p.add_argument("--edges", default="136,200", help="first-rewind step bands (default 136,200)")
+    p.add_argument("--limit", type=int, default=None, help="read the rows as if stopped at this step")
     args = p.parse_args(argv)
     path = args.results / "episodes.jsonl"
     try:
@@ -115,6 +145,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         rows = read_rows(path)
+        if args.limit is not None:
+            rows = at_limit(rows, args.limit)
     except (OSError, ValueError) as err:
         print(f"rescue_table: {err}", file=sys.stderr)
         return 2

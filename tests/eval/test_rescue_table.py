@@ -80,3 +80,23 @@ def test_without_baseline_rows_it_says_so(table, tmp_path: Path, capsys) -> None
     (tmp_path / "episodes.jsonl").write_text(json.dumps(ROWS[1]) + "\n")
     assert table.main([str(tmp_path), "--baseline", "base"]) == 2
     assert "no base rows" in capsys.readouterr().err
+
+
+def test_at_a_shorter_limit_late_successes_fail_and_late_rewinds_vanish(table) -> None:
+    rows = [
+        {**row("base", 40, True), "max_steps": 560, "success_step": 300},  # a success after step 280
+        {**row("mon", 40, True, (96, 290)), "max_steps": 560, "success_step": 250},
+        {**row("base", 41, False), "max_steps": 560, "success_step": None},
+    ]
+    cut = table.at_limit(rows, 280)
+    assert [r["success"] for r in cut] == [False, True, False]
+    assert (cut[1]["rewind_steps"], cut[1]["rewinds"], cut[1]["max_steps"]) == ([96], 1, 280)
+    assert rows[1]["rewind_steps"] == [96, 290]  # the rows read are not changed
+    tally, _, _ = table.pair_tables(cut, "mon", "base", (136, 200))
+    assert (tally["all"]["rescued"], tally["all"]["base"]) == (1, 0)
+
+
+def test_a_limit_past_the_recorded_one_is_refused(table) -> None:
+    rows = [{**row("base", 40, True), "max_steps": 280, "success_step": 200, "job_id": "j"}]
+    with pytest.raises(ValueError, match="row j stopped at 280 steps"):
+        table.at_limit(rows, 560)
