@@ -90,7 +90,8 @@ def _plot(curves: dict[str, Any], path: Path) -> None:
     suites = list(by_suite)
     cols = min(4, len(suites))
     rows = -(-len(suites) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.0 * rows), dpi=120, squeeze=False,
+    # at least 6 inches wide, so that the title and a row of policy names fit above one panel
+    fig, axes = plt.subplots(rows, cols, figsize=(max(6.0, 3.6 * cols), 3.0 * rows), dpi=120, squeeze=False,
                              sharex=True, sharey=True)  # fmt: skip
     for ax, suite in zip(axes.flat, suites, strict=False):
         for policy, values in by_suite[suite].items():
@@ -105,12 +106,12 @@ def _plot(curves: dict[str, Any], path: Path) -> None:
     for ax in axes[:, 0]:
         ax.set_ylabel("success rate (%)")
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), frameon=False)
+    fig.legend(handles, labels, loc="lower center", ncol=min(2 * cols, 6, len(labels)), frameon=False)
     fig.suptitle("Success vs maximum episode length, per suite")
     fig.tight_layout(rect=(0, 0.16 / rows, 1, 1))
     try:
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, format="png")
+            fig.savefig(tmp, format="png", bbox_inches="tight")  # the legend and title never cut
     finally:
         plt.close(fig)
 
