@@ -2,10 +2,10 @@
 
 - **v2.x**: ``meta/info.json`` (``codebase_version``, ``fps``, ``features``, ``chunks_size``,
   ``data_path``, ``video_path``), ``meta/episodes.jsonl`` (``episode_index``, ``tasks``,
-  ``length``), ``meta/tasks.jsonl``; one ``data/chunk-XXX/episode_XXXXXX.parquet`` and one
-  ``videos/chunk-XXX/<key>/episode_XXXXXX.mp4`` per episode.
-- **v3.0**: episodes packed in ``data/chunk-XXX/file-XXX.parquet`` and
-  ``videos/<key>/chunk-XXX/file-XXX.mp4``, located through ``meta/episodes/*/*.parquet``
+  ``length``), ``meta/tasks.jsonl``; one ``data/chunk-000/episode_000000.parquet`` and one
+  ``videos/chunk-000/<key>/episode_000000.mp4`` per episode (numbers zero-padded to 3 and 6 digits).
+- **v3.0**: episodes packed in ``data/chunk-000/file-000.parquet`` and
+  ``videos/<key>/chunk-000/file-000.mp4``, located through ``meta/episodes/*/*.parquet``
   (``data/chunk_index``, ``data/file_index``, ``videos/<key>/chunk_index``, ``file_index``,
   ``from_timestamp``), tasks in ``meta/tasks.parquet``.
 
