@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -37,6 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     from verify_results import job_from_record  # benchmarks/, beside this script
 
     from spr_reference.eval.episode import run_job
+    from spr_reference.sim.geometry import rotation_error
 
     seen: dict[int, dict[str, Any]] = {}
 
@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         if after is None:
             print(json.dumps({"job_id": row["job_id"], "error": f"no rendered step {back}"}), flush=True)
             continue
-        turn = Rotation.from_matrix(after["rot"] @ start["rot"].T).magnitude()
+        turn = float(np.linalg.norm(rotation_error(after["rot"], start["rot"])))
         moved = float(np.linalg.norm(after["obj"][:2] - start["obj"][:2]))
         print(
             json.dumps(
