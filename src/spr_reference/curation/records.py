@@ -182,7 +182,8 @@ def write_records(
         progress: show a tqdm progress bar.
         skip_bad_demos: leave out a demo that cannot be curated (logged, and listed under the shard's
             ``skipped`` in the manifest) instead of raising.
-        wrist: store the episodes' wrist frames (when they have them) in ``shard-00000.wrist.npy`` (one per shard).
+        wrist: store the episodes' wrist frames (when they have them) in ``shard-00000.wrist.npy``
+            (one file per shard).
 
     Raises:
         CurationError: a demo cannot be curated (the message names demo and frame), or the folder
